@@ -1,0 +1,16 @@
+# Sourced by bin/sccdc and bin/test after bin/bootstrap: the environment colcon's setup
+# script describes (message libraries on LD_LIBRARY_PATH, packages on PYTHONPATH).
+_sccdc_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+export AMENT_PREFIX_PATH="$_sccdc_root/.venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+# shellcheck disable=SC1091
+. "$_sccdc_root/.venv/bin/activate"
+# colcon's setup scripts reference unset variables; relax nounset while sourcing
+_sccdc_u=$-; set +u
+. "$_sccdc_root/ros2_ws/install/setup.sh"
+case $_sccdc_u in *u*) set -u;; esac
+export LD_LIBRARY_PATH="$_sccdc_root/.venv/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+# keep the stack on this host and off other people's domains unless told otherwise
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+export MPLBACKEND="${MPLBACKEND:-Agg}"
+unset _sccdc_u

@@ -1,0 +1,17 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>plant_sim</name>
+  <version>0.1.0</version>
+  <description>Plant simulator node of the sccdc stack: integrates the configured strict-feedback plant with the core's model and integrator.</description>
+  <maintainer email="sccdc@example.invalid">sccdc developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sccdc_controller</exec_depend>
+  <exec_depend>sccdc_msgs</exec_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,169 @@
+"""``sccdc``: the project's command line.
+
+``sccdc check CONFIG [--controller NAME] [--set NAME=VALUE ...]``
+    Feasibility of the configuration (Theorem 1, Assumption 2, sampling); exit 0 when
+    feasible, 1 when not, 2 on a bad configuration.
+``sccdc simulate CONFIG --controller NAME [--duration S] [--dt S] [--set ...] [--json P] [--out D]``
+    Offline sampled-data closed loop; prints a metrics table, writes metrics JSON and,
+    with ``--out``, the time series (``series.npz``) and plots.
+``sccdc params``
+    Every parameter with its type, range and description (the names ``--set`` takes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from .core import config as cfgmod
+from .core.errors import ConfigError, SimulationError
+from .core.feasibility import check
+from .core.simulate import build_stack, metrics, save_series, simulate
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", help="example YAML (ROS 2 params-file layout)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a parameter by its dotted name, value as YAML (repeatable); "
+                        "see `sccdc params`")
+
+
+def _progress(duration: float) -> Any:
+    if not sys.stderr.isatty():
+        return None
+    state = {"last": -1}
+
+    def show(t: float) -> None:
+        pct = int(100 * t / duration) if duration > 0 else 100
+        if pct != state["last"]:
+            state["last"] = pct
+            print(f"\r  simulating: t = {t:7.3f} / {duration:g} s ({pct:3d} %)", end="", file=sys.stderr)
+
+    return show
+
+
+def _table(m: dict[str, Any]) -> str:
+    te = m["tracking_error"]
+
+    def f(v: float | None) -> str:
+        return "-" if v is None else f"{v:.4g}"
+
+    rows = [
+        ("controller", m["controller"]),
+        ("duration / dt", f"{m['duration_s']:g} s / {m['dt_s']:g} s"),
+        ("tracking |e| max (whole run)", f(te["max_abs"])),
+        (f"tracking |e| max (t >= {te['steady_from_s']:g} s)", f(te["max_abs_steady"])),
+        (f"tracking e rms (t >= {te['steady_from_s']:g} s)", f(te["rms_steady"])),
+    ]
+    for s in m["states"]:
+        rows.append((f"max |{s['name']}| / k_c", f"{f(s['max_abs'])} / {s['bound']:g}"
+                     f"  ({s['violations']} violations)"))
+    for z in m["z"]:
+        bar = "" if z["barrier"] is None else f" / L = {z['barrier']:g}"
+        rows.append((f"max |{z['name']}|", f(z["max_abs"]) + bar))
+    rows += [
+        ("max |u|", f(m["u_max_abs"])),
+        ("feasible", str(m["feasible"])),
+        ("barrier crossed", "no" if m["barrier_crossed"] is None else json.dumps(m["barrier_crossed"])),
+        ("wall time", f"{m['wall_s']:.3f} s"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    cfg = cfgmod.load(args.config, args.sets)
+    law = args.controller or str(cfg["controller.law"])
+    report = check(build_stack(cfg, law))
+    print(f"sccdc check {args.config} --controller {law}")
+    print(report.text())
+    return 0 if report.feasible else 1
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    sets = list(args.sets)
+    if args.dt is not None:
+        sets.append(f"dt_s={args.dt!r}")
+    if args.duration is not None:
+        sets.append(f"duration_s={args.duration!r}")
+    cfg = cfgmod.load(args.config, sets)
+    stack = build_stack(cfg, args.controller)
+    report = check(stack, with_run=False)
+    for f in report.findings:
+        if f.level != "ok":
+            print(f"{f.level.upper()}: {f.condition}: {f.message}", file=sys.stderr)
+    duration = cfg.duration_s
+    res = simulate(stack, duration, progress=_progress(duration))
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    feasible = report.feasible and res.barrier_crossed is None
+    m = metrics(stack, res, duration, args.config, feasible)
+    print(f"sccdc simulate {args.config} --controller {stack.law}")
+    print(_table(m))
+    print(f"  steps per second            {res.steps / max(res.wall_s, 1e-12):,.0f}")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(m, indent=2) + "\n", encoding="utf-8")
+        print(f"metrics written to {args.json}")
+    if args.out:
+        from .plots import plot_run
+
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        save_series(res, str(out / "series.npz"))
+        paths = plot_run(res, tuple(cfg["plant.k_c"]), stack.controller.barriers, out,
+                         f"{Path(args.config).stem}: {stack.law}")
+        print(f"series and plots written to {out}/: series.npz, " + ", ".join(p.name for p in paths))
+    if res.barrier_crossed is not None:
+        print(f"error: {res.barrier_crossed}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    for p in (*cfgmod.SCHEMA, cfgmod.CONSTANT_PARAM):
+        length = "" if p.length is None else f"[{p.length}]"
+        ro = ", read-only" if p.read_only else ""
+        default = "" if p.default is None else f", default {p.default}"
+        print(f"{p.name:<24} {p.kind}{length} {p.range_text()}{default}{ro}\n    {p.description}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sccdc", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("check", help="feasibility of a configuration")
+    _add_common(p)
+    p.add_argument("--controller", choices=cfgmod.LAWS, help="default: controller.law of the config")
+    p.set_defaults(func=cmd_check)
+    p = sub.add_parser("simulate", help="offline closed-loop run")
+    _add_common(p)
+    p.add_argument("--controller", choices=cfgmod.LAWS, required=True)
+    p.add_argument("--duration", type=float, help="run length [s] (default: duration_s)")
+    p.add_argument("--dt", type=float, help="control period [s] (default: dt_s)")
+    p.add_argument("--json", help="write the metrics JSON here")
+    p.add_argument("--out", help="write series.npz and plots into this directory")
+    p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser("params", help="list every parameter with its range")
+    p.set_defaults(func=cmd_params)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ConfigError as exc:
+        print(f"config error: {exc}", file=sys.stderr)
+        return 2
+    except SimulationError as exc:
+        print(f"simulation error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

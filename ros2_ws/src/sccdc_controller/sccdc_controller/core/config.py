@@ -1,0 +1,324 @@
+"""The example YAML: one schema, declared once, read by the nodes and by the offline tools.
+
+Files use the ROS 2 params-file layout (``<node name>: {ros__parameters: {...}}``, with
+``/**`` for parameters every node shares). Nested mappings flatten to dotted names
+(``sccdc: {k: [...]}`` is the parameter ``sccdc.k``), exactly as rclpy does, so the
+name a user passes to ``--set`` is the name a node declares.
+
+Every parameter is declared in :data:`SCHEMA` with its type, description and range.
+Validation happens here, at configuration time, and names the parameter, the value and
+the valid range; the run loops then do no structural checking.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import ConfigError
+
+LAWS = ("sccdc", "fnrcdc", "flc", "rfc", "pi")
+ESO_KINDS = ("none", "eso2", "eso3")
+
+
+@dataclass(frozen=True)
+class Param:
+    """Declaration of one parameter.
+
+    ``length`` is ``"n"`` for one value per state channel, an int for a fixed length,
+    or ``None`` for scalars. ``lo``/``hi`` bound every element (inclusive unless
+    ``lo_open``); ``choices`` restricts strings.
+    """
+
+    name: str
+    kind: str  # double | integer | string | bool | double_array | string_array
+    description: str
+    lo: float = -math.inf
+    hi: float = math.inf
+    lo_open: bool = False
+    length: str | int | None = None
+    default: Any = None
+    required: bool = True
+    read_only: bool = False
+    choices: tuple[str, ...] = ()
+
+    def range_text(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        if self.kind in ("string", "string_array", "bool"):
+            return self.kind
+        left = "(" if self.lo_open else "["
+        return f"{left}{self.lo:g}, {self.hi:g}]"
+
+
+def _p(*args: Any, **kwargs: Any) -> Param:
+    return Param(*args, **kwargs)
+
+
+#: every parameter of an example, declared once (``plant.constants.*`` is a pattern)
+SCHEMA: tuple[Param, ...] = (
+    _p("dt_s", "double", "control period: ESO and law sampled, input held (ZOH) [s]", 1e-7, 1.0, True),
+    _p("duration_s", "double", "length of a run [s]", 1e-6, 1e6, True),
+    _p("plant.order", "integer", "plant order n (number of states)", 1, 12, read_only=True),
+    _p("plant.mu", "string_array", "mu_i(x1..xi) of eq. (1): gain on x_{i+1} (on u for i = n)",
+       length="n", read_only=True),
+    _p("plant.G", "string_array", "G_i(x1..xi) of eq. (1): known drift of channel i",
+       length="n", read_only=True),
+    _p("plant.delta", "string_array",
+       "Delta_i(x, t) of eq. (1): true lumped disturbance (simulation only, unknown to the controller)",
+       length="n", read_only=True),
+    _p("plant.x0", "double_array", "initial state x(0) [state units]", -1e9, 1e9, length="n"),
+    _p("plant.k_c", "double_array", "state constraints |x_i| <= k_ci [state units]", 0.0, 1e12,
+       lo_open=True, length="n"),
+    _p("plant.substeps", "integer", "RK4 steps of the continuous plant per control period", 1, 10000,
+       default=4, required=False),
+    _p("reference.x1d", "string", "desired output trajectory x1d(t), an expression in t",
+       read_only=True),
+    _p("eso.kind", "string_array",
+       "observer per channel: eso2 = eq. (4), eso3 = position-only eq. (34) (uses x_{i-1}), none",
+       length="n", choices=ESO_KINDS, read_only=True),
+    _p("eso.omega", "double_array", "observer bandwidth omega_i (0 for channels without ESO) [rad/s]",
+       0.0, 1e7, length="n"),
+    _p("eso.l", "double_array", "l1, l2 of the Hurwitz polynomial s^2 + l1 s + l2 (eso2)", 0.0, 1e4,
+       lo_open=True, length=2, default=[2.0, 1.0], required=False),
+    _p("eso.l_position", "double_array",
+       "l1, l2, l3 of the Hurwitz polynomial s^3 + l1 s^2 + l2 s + l3 (eso3)", 0.0, 1e4, lo_open=True,
+       length=3, default=[3.0, 3.0, 1.0], required=False),
+    _p("eso.xhat0", "double_array", "initial state estimates x_hat_i(0) (default: x(0)) [state units]",
+       -1e9, 1e9, length="n", required=False),
+    _p("eso.xe0", "double_array", "initial disturbance estimates xe_hat_i(0) (default: 0)",
+       -1e9, 1e9, length="n", required=False),
+    _p("controller.law", "string", "control law the controller runs", choices=LAWS, default="sccdc",
+       required=False),
+    _p("sccdc.k", "double_array", "SCCDC feedback gains k_i of eqs. (10), (14), (21)", 0.0, 1e9,
+       lo_open=True, length="n"),
+    _p("sccdc.b", "double_array", "SCCDC BLF weights b_i of eqs. (8), (12), (19)", 0.0, 1e9,
+       lo_open=True, length="n"),
+    _p("sccdc.L", "double_array", "SCCDC barriers L_i on z_i [state units]", 0.0, 1e12,
+       lo_open=True, length="n"),
+    _p("fnrcdc.k", "double_array", "FNRCDC feedback gains k_i", 0.0, 1e9, lo_open=True, length="n"),
+    _p("flc.k", "double_array", "FLC feedback gains k_i", 0.0, 1e9, lo_open=True, length="n"),
+    _p("rfc.k", "double_array", "RFC linear feedback gains k_i", 0.0, 1e9, lo_open=True, length="n"),
+    _p("pi.kp", "double", "PI proportional gain on e = x1d - x1", 0.0, 1e9, default=0.0, required=False),
+    _p("pi.ki", "double", "PI integral gain on e = x1d - x1", 0.0, 1e9, default=0.0, required=False),
+)
+
+CONSTANT_PREFIX = "plant.constants."
+CONSTANT_PARAM = Param(
+    "plant.constants.<name>", "double", "named plant constant usable in plant expressions",
+    -1e12, 1e12, read_only=True,
+)
+_BY_NAME = {p.name: p for p in SCHEMA}
+_IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_RESERVED = {"t", "pi", "e", "u"}
+
+
+def declaration(name: str) -> Param:
+    """The declaration of parameter ``name`` (``plant.constants.m`` matches the pattern)."""
+    if name in _BY_NAME:
+        return _BY_NAME[name]
+    if name.startswith(CONSTANT_PREFIX):
+        return CONSTANT_PARAM
+    close = difflib.get_close_matches(name, list(_BY_NAME), n=3)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise ConfigError(f"unknown parameter {name!r}{hint}")
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe YAML with YAML 1.2 floats: ``1e-6`` is a number, as in ROS 2's own parser.
+
+    PyYAML follows YAML 1.1, which reads an exponent without a dot as a string.
+    """
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:\d+\.?\d*|\.\d+)[eE][-+]?\d+$"),
+    list("-+0123456789."),
+)
+
+
+def _yaml(text: str) -> Any:
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Any], where: str) -> None:
+    if isinstance(value, Mapping):
+        for key, sub in value.items():
+            if not isinstance(key, str):
+                raise ConfigError(f"{where}: non-string key {key!r} under {prefix or 'ros__parameters'}")
+            _flatten(f"{prefix}.{key}" if prefix else key, sub, out, where)
+    else:
+        out[prefix] = value
+
+
+def read_params_file(path: str | Path) -> dict[str, Any]:
+    """Flat ``{dotted name: raw value}`` of a ROS 2 params file, merged over its node blocks."""
+    p = Path(path)
+    try:
+        doc = _yaml(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such config file") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    if not isinstance(doc, Mapping) or not doc:
+        raise ConfigError(f"{p}: expected node blocks such as '/**: {{ros__parameters: ...}}'")
+    flat: dict[str, Any] = {}
+    for node, block in doc.items():
+        if not isinstance(block, Mapping) or set(block) != {"ros__parameters"}:
+            raise ConfigError(f"{p}: block {node!r} must hold exactly one key, ros__parameters")
+        part: dict[str, Any] = {}
+        _flatten("", block["ros__parameters"], part, str(p))
+        for name, value in part.items():
+            if name in flat and flat[name] != value:
+                raise ConfigError(f"{p}: parameter {name!r} is set differently in two node blocks")
+            flat[name] = value
+    return flat
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``NAME=VALUE`` of ``--set``, the value parsed as YAML (``[0.1, 2]``, ``3e-4``)."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected NAME=VALUE, e.g. sccdc.k=[40,50]")
+    name, raw = text.split("=", 1)
+    name = name.strip()
+    try:
+        value = _yaml(raw)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"--set {name}: value {raw!r} is not valid YAML: {exc}") from None
+    declaration(name)
+    return name, value
+
+
+def _check_number(decl: Param, value: Any, label: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{label} = {value!r}: expected a number in {decl.range_text()}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConfigError(f"{label} = {value!r}: not finite; valid range {decl.range_text()}")
+    below = v <= decl.lo if decl.lo_open else v < decl.lo
+    if below or v > decl.hi:
+        raise ConfigError(f"{label} = {value!r} is outside the valid range {decl.range_text()}")
+    return v
+
+
+def check_value(decl: Param, name: str, value: Any, n: int | None) -> Any:
+    """Validate one value against its declaration; return it normalised (floats, tuples)."""
+    kind = decl.kind
+    if kind == "double":
+        return _check_number(decl, value, name)
+    if kind == "integer":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{name} = {value!r}: expected an integer in {decl.range_text()}")
+        _check_number(decl, value, name)
+        return int(value)
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name} = {value!r}: expected true or false")
+        return value
+    if kind == "string":
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} = {value!r}: expected a string")
+        if decl.choices and value not in decl.choices:
+            raise ConfigError(f"{name} = {value!r}: expected {decl.range_text()}")
+        return value
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{name} = {value!r}: expected a list")
+    want = n if decl.length == "n" else decl.length
+    if want is not None and len(value) != want:
+        what = f"the plant order n = {n}" if decl.length == "n" else str(want)
+        raise ConfigError(f"{name} has {len(value)} elements; expected {what}")
+    if kind == "double_array":
+        return tuple(_check_number(decl, v, f"{name}[{i}]") for i, v in enumerate(value))
+    out = []
+    for i, v in enumerate(value):
+        if not isinstance(v, str):
+            raise ConfigError(f"{name}[{i}] = {v!r}: expected a string")
+        if decl.choices and v not in decl.choices:
+            raise ConfigError(f"{name}[{i}] = {v!r}: expected {decl.range_text()}")
+        out.append(v)
+    return tuple(out)
+
+
+def validate(raw: Mapping[str, Any], source: str = "<config>") -> dict[str, Any]:
+    """Check every raw parameter against :data:`SCHEMA`; fill defaults; return normalised values."""
+    for name in raw:
+        declaration(name)
+    order_raw = raw.get("plant.order")
+    if order_raw is None:
+        raise ConfigError(f"{source}: missing required parameter 'plant.order'")
+    n = check_value(_BY_NAME["plant.order"], "plant.order", order_raw, None)
+    out: dict[str, Any] = {}
+    for decl in SCHEMA:
+        if decl.name in raw:
+            out[decl.name] = check_value(decl, decl.name, raw[decl.name], n)
+        elif decl.required:
+            raise ConfigError(
+                f"{source}: missing required parameter {decl.name!r} ({decl.description})"
+            )
+        elif decl.default is not None:
+            out[decl.name] = check_value(decl, decl.name, decl.default, n)
+    for name, value in raw.items():
+        if name.startswith(CONSTANT_PREFIX):
+            short = name[len(CONSTANT_PREFIX):]
+            if not _IDENT.match(short) or short in _RESERVED or re.fullmatch(r"x\d+", short):
+                raise ConfigError(
+                    f"{name}: constant names must be identifiers other than t, u, pi, e and x1..xn"
+                )
+            out[name] = check_value(CONSTANT_PARAM, name, value, n)
+    out.setdefault("eso.xhat0", out["plant.x0"])
+    out.setdefault("eso.xe0", (0.0,) * n)
+    return out
+
+
+@dataclass(frozen=True)
+class Config:
+    """A validated example: flat normalised parameters plus typed views."""
+
+    params: Mapping[str, Any]
+    source: str = "<config>"
+    overrides: tuple[str, ...] = field(default=())
+
+    @property
+    def n(self) -> int:
+        return int(self.params["plant.order"])
+
+    @property
+    def dt_s(self) -> float:
+        return float(self.params["dt_s"])
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.params["duration_s"])
+
+    @property
+    def constants(self) -> dict[str, float]:
+        p = self.params
+        return {k[len(CONSTANT_PREFIX):]: float(v) for k, v in p.items() if k.startswith(CONSTANT_PREFIX)}
+
+    def __getitem__(self, name: str) -> Any:
+        return self.params[name]
+
+    def with_overrides(self, sets: Sequence[str]) -> Config:
+        """A new validated config with ``NAME=VALUE`` overrides applied."""
+        raw = dict(self.params)
+        for text in sets:
+            name, value = parse_override(text)
+            raw[name] = value
+        return Config(validate(raw, self.source), self.source, self.overrides + tuple(sets))
+
+
+def load(path: str | Path, sets: Sequence[str] = ()) -> Config:
+    """Read, override and validate an example YAML."""
+    raw = read_params_file(path)
+    for text in sets:
+        name, value = parse_override(text)
+        raw[name] = value
+    return Config(validate(raw, str(path)), str(path), tuple(sets))

@@ -1,0 +1,280 @@
+"""Extended state observers, eq. (4), and the position-only observer of eq. (34).
+
+Per channel ``i`` (1-based) an observer is one of
+
+``eso2`` (eq. 4), states ``(xh_i, xe_i)``::
+
+    xh_i' = f0_i + xe_i + l1 omega_i (x_i - xh_i)
+    xe_i' = l2 omega_i^2 (x_i - xh_i)
+
+``eso3`` (eq. 34, generalised; needs channel ``i-1`` without observer and a constant
+``mu_{i-1}``), states ``(xh_{i-1}, xh_i, xe_i)``, driven by ``x_{i-1}`` only::
+
+    e = x_{i-1} - xh_{i-1}
+    xh_{i-1}' = mu_{i-1} xh_i + G_{i-1} + l1 omega_i e
+    xh_i'     = f0_i + xe_i + l2 omega_i^2 e
+    xe_i'     = l3 omega_i^3 e
+
+``none``: no observer; the channel's disturbance estimate is 0.
+
+Here ``f0_i = mu_i x_{i+1} + G_i`` (``mu_n u + G_n``) is the modelled drift evaluated at
+the measured state, as the paper does (eq. 34 keeps ``-(b/m) x2`` in the velocity row).
+
+**Discretization.** Between samples the observer is a linear time-invariant system
+driven by ``w = (measured state, modelled drift)``. We discretize it *exactly* for ``w``
+varying linearly between two consecutive samples (first-order hold), with the input
+``u`` inside the drift held, as the plant really holds it::
+
+    q_{k+1} = Phi q_k + Gamma0 w_k + Gamma1 (w_{k+1} - w_k),
+    w_k = w(x_k, u_k),  w_{k+1} = w(x_{k+1}, u_k)
+
+(:func:`.linalg.foh_discretize`). The update runs when ``x_{k+1}`` is measured, so it is
+causal, and ``q_{k+1}`` is the estimate for the controller's ``u_{k+1}``. A zero-order
+hold of the measurement would delay it by half a period, and the observer's
+``l omega^p`` gains amplify that lag into the estimates (with eq. (34) at
+``omega = 150 rad/s`` and ``dt = 1e-4 s``, into a 1.4e-2 tracking error of FNRCDC); the
+first-order hold removes it to second order. The discrete observer is stable for every
+``omega_i dt`` (``Phi = exp(A dt)`` of a Hurwitz ``A``); what a large ``omega_i dt``
+costs is accuracy, which :mod:`.feasibility` reports.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .config import Config
+from .errors import ConfigError
+from .expr import Graph, compile_function
+from .linalg import foh_discretize, hurwitz
+from .model import PlantModel, State
+
+
+@dataclass(frozen=True)
+class EsoChannel:
+    """One observer: its channel ``index`` (1-based), ``kind`` and state names."""
+
+    index: int
+    kind: str
+    state_names: tuple[str, ...]
+
+    @property
+    def xe_name(self) -> str:
+        return f"xe{self.index}"
+
+    @property
+    def scale_power(self) -> int:
+        """``p`` with ``xe_tilde = omega^p * eps_last``: 1 for eq. (4), 2 for eq. (34).
+
+        The damping terms of eqs. (10), (14), (21) come from Young's inequality on
+        ``xe_tilde`` and carry ``omega^(2p)``: ``omega^2`` for eq. (4), ``omega^4`` for
+        the position-only observer, as eq. (36) prints.
+        """
+        return 1 if self.kind == "eso2" else 2
+
+
+def gain_var(name: str) -> str:
+    """Generated-code name of an observer gain (``w2`` is omega_2, ``l1``, ``lp3`` ...)."""
+    return name
+
+
+def observer_channels(cfg: Config, plant: PlantModel) -> tuple[EsoChannel, ...]:
+    """The observers of ``cfg``, with structural checks that name the parameter."""
+    kinds = cfg["eso.kind"]
+    omega = cfg["eso.omega"]
+    out = []
+    for i, kind in enumerate(kinds, start=1):
+        if kind == "none":
+            continue
+        if omega[i - 1] <= 0.0:
+            raise ConfigError(
+                f"eso.omega[{i - 1}] = {omega[i - 1]!r}: channel {i} has an observer ({kind}), "
+                "so its bandwidth must be > 0"
+            )
+        if kind == "eso2":
+            out.append(EsoChannel(i, kind, (f"xh{i}", f"xe{i}")))
+            continue
+        if i == 1 or kinds[i - 2] != "none":
+            raise ConfigError(
+                f"eso.kind[{i - 1}] = 'eso3': the position-only observer of channel {i} measures "
+                f"x{i - 1}, so channel {i - 1} must exist and have eso.kind 'none'"
+            )
+        mu_prev = plant.mu[i - 2]
+        if plant.graph.free_vars([mu_prev]) & set(plant.state_vars):
+            raise ConfigError(
+                f"eso.kind[{i - 1}] = 'eso3' needs a constant plant.mu[{i - 2}] (the observer's "
+                "error dynamics are then linear)"
+            )
+        out.append(EsoChannel(i, kind, (f"xh{i - 1}", f"xh{i}", f"xe{i}")))
+    return tuple(out)
+
+
+def _constant_value(graph: Graph, node: int, constants: dict[str, float]) -> float:
+    names = graph.free_vars([node])
+    fn = compile_function(graph, [node], (tuple(sorted(names)),), name="const")
+    return float(fn(tuple(constants[n[2:]] for n in sorted(names)))[0])
+
+
+@dataclass(frozen=True)
+class EsoBank:
+    """All observers of a plant: state layout, continuous dynamics and the discrete step."""
+
+    plant: PlantModel
+    channels: tuple[EsoChannel, ...]
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(name for ch in self.channels for name in ch.state_names)
+
+    def channel(self, i: int) -> EsoChannel | None:
+        for ch in self.channels:
+            if ch.index == i:
+                return ch
+        return None
+
+    def xe_positions(self) -> tuple[int | None, ...]:
+        """Index in the state vector of ``xe_i`` per channel (None without observer)."""
+        names = self.state_names
+        return tuple(
+            names.index(f"xe{i}") if self.channel(i) else None for i in range(1, self.plant.n + 1)
+        )
+
+    def gain_vars(self) -> tuple[str, ...]:
+        """Gain names the symbolic dynamics use: omega per observed channel, l and l_position."""
+        names = [f"w{ch.index}" for ch in self.channels]
+        if any(ch.kind == "eso2" for ch in self.channels):
+            names += ["l1", "l2"]
+        if any(ch.kind == "eso3" for ch in self.channels):
+            names += ["lp1", "lp2", "lp3"]
+        return tuple(names)
+
+    @staticmethod
+    def gain_values(cfg: Config, names: tuple[str, ...]) -> dict[str, float]:
+        vals: dict[str, float] = {}
+        l2nd, l3rd, omega = cfg["eso.l"], cfg["eso.l_position"], cfg["eso.omega"]
+        for name in names:
+            if name.startswith("w"):
+                vals[name] = float(omega[int(name[1:]) - 1])
+            elif name.startswith("lp"):
+                vals[name] = float(l3rd[int(name[2:]) - 1])
+            else:
+                vals[name] = float(l2nd[int(name[1:]) - 1])
+        return vals
+
+    # -- continuous-time dynamics (symbolic): what alpha_dot_c differentiates along --
+    def derivative_nodes(self, u: int | None = None) -> dict[str, int]:
+        """``{state name: node of its time derivative}`` of the continuous observers."""
+        p = self.plant
+        g = p.graph
+        out: dict[str, int] = {}
+        for ch in self.channels:
+            i = ch.index
+            w = g.var(f"w{i}")
+            if ch.kind == "eso2" and (i < p.n or u is not None):
+                xh, xe = g.var(f"xh{i}"), g.var(f"xe{i}")
+                e = g.sub(p.x(i), xh)
+                l1, l2 = g.var("l1"), g.var("l2")
+                out[f"xh{i}"] = g.sum([p.known_drift(i, u), xe, g.mul(g.mul(l1, w), e)])
+                out[f"xe{i}"] = g.mul(g.mul(l2, g.powc(w, 2.0)), e)
+            elif ch.kind == "eso3" and (i < p.n or u is not None):
+                xp, xh, xe = (g.var(n) for n in ch.state_names)
+                e = g.sub(p.x(i - 1), xp)
+                l1, l2, l3 = g.var("lp1"), g.var("lp2"), g.var("lp3")
+                out[ch.state_names[0]] = g.sum(
+                    [g.mul(p.mu[i - 2], xh), p.G[i - 2], g.mul(g.mul(l1, w), e)]
+                )
+                out[f"xh{i}"] = g.sum([p.known_drift(i, u), xe, g.mul(g.mul(l2, g.powc(w, 2.0)), e)])
+                out[f"xe{i}"] = g.mul(g.mul(l3, g.powc(w, 3.0)), e)
+        return out
+
+    # -- discrete step -----------------------------------------------------------
+    def matrices(self, cfg: Config) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per observer ``(A, B)`` of ``q' = A q + B w`` (see module docstring for ``w``)."""
+        omega = cfg["eso.omega"]
+        mats = []
+        for ch in self.channels:
+            w = float(omega[ch.index - 1])
+            if ch.kind == "eso2":
+                l1, l2 = cfg["eso.l"]
+                a = np.array([[-l1 * w, 1.0], [-l2 * w**2, 0.0]])
+                b = np.array([[l1 * w, 1.0], [l2 * w**2, 0.0]])
+            else:
+                l1, l2, l3 = cfg["eso.l_position"]
+                mu = _constant_value(self.plant.graph, self.plant.mu[ch.index - 2], cfg.constants)
+                a = np.array([[-l1 * w, mu, 0.0], [-l2 * w**2, 0.0, 1.0], [-l3 * w**3, 0.0, 0.0]])
+                b = np.array([[l1 * w, 1.0, 0.0], [l2 * w**2, 0.0, 1.0], [l3 * w**3, 0.0, 0.0]])
+            mats.append((a, b))
+        return mats
+
+    def hurwitz_findings(self, cfg: Config) -> list[str]:
+        """Messages for observers whose characteristic polynomial is not Hurwitz."""
+        bad = []
+        for ch, (a, _) in zip(self.channels, self.matrices(cfg), strict=True):
+            w = float(cfg["eso.omega"][ch.index - 1])
+            poly = np.poly(a / w)[1:].tolist()  # normalised by omega: the l-polynomial
+            if not hurwitz(poly):
+                param = "eso.l" if ch.kind == "eso2" else "eso.l_position"
+                bad.append(
+                    f"observer of channel {ch.index} ({ch.kind}): characteristic polynomial "
+                    f"s^{len(poly)} + {' s^? + '.join(f'{c:.6g}' for c in poly)} is not Hurwitz; "
+                    f"choose {param} with all coefficients > 0 (and l1*l2 > l3 for eso3)"
+                )
+        return bad
+
+    def compile_step(self, cfg: Config) -> Callable[..., State]:
+        """``step(x_k, x_k1, u_k, q_k, c) -> q_{k+1}``, exact for FOH measurements (module doc)."""
+        p = self.plant
+        g = p.graph
+        u = g.var("u")
+        new_vars = tuple(f"{v}_next" for v in p.state_vars)
+        to_next = {v: g.var(nv) for v, nv in zip(p.state_vars, new_vars, strict=True)}
+        outputs: list[int] = []
+        for ch, (a, b) in zip(self.channels, self.matrices(cfg), strict=True):
+            phi, gamma0, gamma1 = foh_discretize(a, b, cfg.dt_s)
+            i = ch.index
+            if ch.kind == "eso2":
+                w_now = [p.x(i), p.known_drift(i, u)]
+            else:
+                w_now = [p.x(i - 1), p.G[i - 2], p.known_drift(i, u)]
+            w_next = [g.substitute(w, to_next) for w in w_now]
+            q = [g.var(name) for name in ch.state_names]
+            for row in range(len(q)):
+                terms = [g.mul(g.const(phi[row, j]), q[j]) for j in range(len(q))]
+                for j, (wk, wk1) in enumerate(zip(w_now, w_next, strict=True)):
+                    terms.append(g.mul(g.const(gamma0[row, j] - gamma1[row, j]), wk))
+                    terms.append(g.mul(g.const(gamma1[row, j]), wk1))
+                outputs.append(g.sum(terms))
+        groups = (p.state_vars, new_vars, ("u",), self.state_names, p.constant_vars)
+        if not outputs:
+            return lambda x, x_next, u, q, c: ()
+        return compile_function(g, outputs, groups, name="eso_step")
+
+    def initial_state(self, cfg: Config) -> State:
+        """``q(0)`` from ``eso.xhat0`` and ``eso.xe0``."""
+        xhat0, xe0 = cfg["eso.xhat0"], cfg["eso.xe0"]
+        q: list[float] = []
+        for ch in self.channels:
+            for name in ch.state_names:
+                idx = int(name[2:]) - 1
+                q.append(float(xe0[idx] if name.startswith("xe") else xhat0[idx]))
+        return tuple(q)
+
+
+def build_eso(cfg: Config, plant: PlantModel) -> EsoBank:
+    return EsoBank(plant, observer_channels(cfg, plant))
+
+
+def xe_hat_series(bank: EsoBank, q: np.ndarray) -> np.ndarray:
+    """Disturbance estimates per channel from an observer-state series (0 without observer)."""
+    out = np.zeros((q.shape[0], bank.plant.n))
+    for i, pos in enumerate(bank.xe_positions()):
+        if pos is not None:
+            out[:, i] = q[:, pos]
+    return out
+
+
+def describe(bank: EsoBank) -> dict[str, Any]:
+    return {"states": list(bank.state_names), "channels": [(c.index, c.kind) for c in bank.channels]}

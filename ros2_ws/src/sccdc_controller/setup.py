@@ -1,0 +1,25 @@
+from setuptools import find_packages, setup
+
+package_name = "sccdc_controller"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={package_name: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="sccdc developers",
+    maintainer_email="sccdc@example.invalid",
+    description="State constraint control with disturbance compensation: core, nodes and CLI.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "sccdc = sccdc_controller.cli:main",
+        ],
+    },
+)

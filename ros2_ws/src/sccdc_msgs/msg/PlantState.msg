@@ -1,0 +1,10 @@
+# Measured state of an n-th order strict-feedback plant (paper eq. 1) at one sample.
+# header.stamp: sample time (sim time in lockstep mode); header.frame_id: unused.
+std_msgs/Header header
+# Sample counter of the publisher, +1 per message; gaps, repeats and reordering reveal loss.
+uint64 seq
+# x_1..x_n, in the units of the example (Example 1: dimensionless; Example 2: rad, rad/s, A).
+float64[] x
+# True lumped disturbances Delta_1..Delta_n at this sample (for evaluation only; a real
+# plant leaves this empty). Units of dx_i/dt.
+float64[] delta
