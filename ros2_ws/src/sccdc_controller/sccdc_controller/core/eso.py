@@ -217,10 +217,11 @@ class EsoBank:
             poly = np.poly(a / w)[1:].tolist()  # normalised by omega: the l-polynomial
             if not hurwitz(poly):
                 param = "eso.l" if ch.kind == "eso2" else "eso.l_position"
+                coeffs = ", ".join(f"{c:.6g}" for c in poly)
                 bad.append(
-                    f"observer of channel {ch.index} ({ch.kind}): characteristic polynomial "
-                    f"s^{len(poly)} + {' s^? + '.join(f'{c:.6g}' for c in poly)} is not Hurwitz; "
-                    f"choose {param} with all coefficients > 0 (and l1*l2 > l3 for eso3)"
+                    f"observer of channel {ch.index} ({ch.kind}): the coefficients ({coeffs}) of "
+                    f"its characteristic polynomial in s/omega are not Hurwitz; choose {param} "
+                    "with all coefficients > 0 (and l1*l2 > l3 for eso3)"
                 )
         return bad
 

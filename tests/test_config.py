@@ -1,0 +1,95 @@
+"""Configuration: every bad input gives a clear error naming the parameter and the range."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from conftest import EXAMPLES, chain_params, make_config
+from sccdc_controller.core import config as cfgmod
+from sccdc_controller.core.errors import ConfigError
+from sccdc_controller.core.simulate import build_stack
+
+
+@pytest.mark.parametrize(
+    ("change", "expect"),
+    [
+        ({"sccdc.k": [1.0]}, "sccdc.k has 1 elements; expected the plant order n = 2"),
+        ({"plant.k_c": [1.0, -2.0]}, "plant.k_c[1] = -2.0 is outside the valid range (0, 1e+12]"),
+        ({"plant.k_c": [1.0, 0.0]}, "plant.k_c[1] = 0.0 is outside the valid range"),
+        ({"sccdc.L": [float("nan"), 1.0]}, "sccdc.L[0] = nan: not finite"),
+        ({"eso.omega": [float("inf"), 1.0]}, "eso.omega[0] = inf: not finite"),
+        ({"dt_s": "fast"}, "dt_s = 'fast': expected a number"),
+        ({"plant.order": 2.5}, "plant.order = 2.5: expected an integer"),
+        ({"eso.kind": ["eso2", "kalman"]}, "eso.kind[1] = 'kalman': expected one of none, eso2, eso3"),
+        ({"sccdc.gain": [1.0, 1.0]}, "unknown parameter 'sccdc.gain'"),
+        ({"plant.constants.x1": 2.0}, "constant names must be identifiers other than"),
+        ({"controller.law": "lqr"}, "controller.law = 'lqr': expected one of sccdc"),
+    ],
+)
+def test_bad_values_are_refused_with_the_parameter_and_range_named(change: dict, expect: str) -> None:
+    with pytest.raises(ConfigError) as err:
+        make_config(chain_params(2, **change))
+    assert expect in str(err.value)
+
+
+def test_missing_required_parameter_is_named() -> None:
+    params = chain_params(2)
+    del params["sccdc.L"]
+    with pytest.raises(ConfigError, match=r"missing required parameter 'sccdc.L'"):
+        make_config(params)
+
+
+@pytest.mark.parametrize(
+    ("field", "text", "expect"),
+    [
+        ("plant.G", ["__import__('os').system('id')", "0"], "plant.G[0]"),
+        ("plant.mu", ["1", "x3"], "unknown name 'x3'"),
+        ("plant.G", ["x2", "0"], "channel 1 may use x1..x1"),
+        ("plant.mu", ["1", "0"], "identically 0"),
+        ("reference.x1d", "x1", "reference.x1d"),
+    ],
+)
+def test_plant_expressions_are_parsed_safely_and_checked_for_strict_feedback(
+    field: str, text: object, expect: str
+) -> None:
+    cfg = make_config(chain_params(2, **{field: text}))
+    with pytest.raises(ConfigError) as err:
+        build_stack(cfg, "sccdc")
+    assert expect in str(err.value)
+
+
+def test_params_file_layout_merges_node_blocks_and_reads_yaml12_floats(tmp_path: Path) -> None:
+    text = (EXAMPLES / "example1.yaml").read_text().replace("dt_s: 1.0e-4", "dt_s: 1e-4")
+    text += "controller:\n  ros__parameters:\n    controller:\n      law: fnrcdc\n"
+    text = text.replace("    controller:\n      law: sccdc\n", "")
+    path = tmp_path / "ex.yaml"
+    path.write_text(text)
+    cfg = cfgmod.load(path)
+    assert cfg.dt_s == 1e-4
+    assert cfg["controller.law"] == "fnrcdc"
+
+
+def test_conflicting_node_blocks_are_refused(tmp_path: Path) -> None:
+    path = tmp_path / "ex.yaml"
+    path.write_text((EXAMPLES / "example1.yaml").read_text()
+                    + "controller:\n  ros__parameters:\n    dt_s: 0.001\n")
+    with pytest.raises(ConfigError, match="set differently in two node blocks"):
+        cfgmod.load(path)
+
+
+def test_set_overrides_by_dotted_name_with_yaml_values() -> None:
+    cfg = cfgmod.load(EXAMPLES / "example1.yaml", ["sccdc.b=[0.0003,0.1]", "duration_s=2e-1"])
+    assert cfg["sccdc.b"] == (0.0003, 0.1)
+    assert cfg.duration_s == 0.2
+    with pytest.raises(ConfigError, match=r"unknown parameter 'sccdc\.kk'; did you mean sccdc\.k"):
+        cfgmod.load(EXAMPLES / "example1.yaml", ["sccdc.kk=[1,2]"])
+    with pytest.raises(ConfigError, match="expected NAME=VALUE"):
+        cfgmod.load(EXAMPLES / "example1.yaml", ["sccdc.k"])
+
+
+def test_every_parameter_has_a_description_and_a_range() -> None:
+    for p in (*cfgmod.SCHEMA, cfgmod.CONSTANT_PARAM):
+        assert p.description
+        if p.kind in ("double", "integer", "double_array"):
+            assert p.lo > float("-inf") and p.hi < float("inf"), p.name
