@@ -24,13 +24,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "ros2_ws" / "src" / "sccdc_controller"))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from conftest import chain_params, make_config  # noqa: E402
-
 from sccdc_controller.core import config as cfgmod  # noqa: E402
 from sccdc_controller.core.eso import build_eso  # noqa: E402
 from sccdc_controller.core.laws import derive_cached  # noqa: E402
 from sccdc_controller.core.model import build_plant  # noqa: E402
 from sccdc_controller.core.simulate import build_stack, simulate  # noqa: E402
+
+from conftest import chain_params, make_config  # noqa: E402
 
 
 def per_call_ns(fn: Any, args: tuple[Any, ...], repeats: int = 5, number: int = 20000) -> float:

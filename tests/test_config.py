@@ -5,10 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from conftest import EXAMPLES, chain_params, make_config
+
 from sccdc_controller.core import config as cfgmod
 from sccdc_controller.core.errors import ConfigError
 from sccdc_controller.core.simulate import build_stack
+
+from conftest import EXAMPLES, chain_params, make_config
 
 
 @pytest.mark.parametrize(

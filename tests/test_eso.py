@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import make_config
+
 from sccdc_controller.core.eso import build_eso
 from sccdc_controller.core.linalg import expm, foh_discretize, zoh_discretize
 from sccdc_controller.core.model import build_plant
+
+from conftest import make_config
 
 
 def _single_channel(delta: str, omega: float, dt: float) -> tuple[object, object]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+
 from sccdc_controller.core.errors import BarrierCrossedError, ConfigError
 from sccdc_controller.core.expr import BarrierCheck, Graph, compile_function, parse
 

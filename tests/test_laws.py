@@ -6,12 +6,14 @@ import math
 
 import numpy as np
 import pytest
-from conftest import chain_params, make_config
+
 from sccdc_controller.core.eso import build_eso
 from sccdc_controller.core.expr import compile_function
 from sccdc_controller.core.laws import derive, derive_cached
 from sccdc_controller.core.model import build_plant
 from sccdc_controller.core.simulate import build_stack, simulate
+
+from conftest import chain_params, make_config
 
 
 @pytest.mark.parametrize("n", [2, 3, 4])

@@ -8,10 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import EXAMPLES, chain_params, make_config
+
 from sccdc_controller import cli
 from sccdc_controller.core import config as cfgmod
 from sccdc_controller.core.model import build_plant, compile_plant, rk4_step
+
+from conftest import EXAMPLES, chain_params, make_config
 
 
 def test_rk4_plant_converges_at_fourth_order_under_step_halving() -> None:
