@@ -16,5 +16,5 @@ setup(
     maintainer_email="sccdc@example.invalid",
     description="Plant simulator node of the sccdc stack.",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["plant_sim = plant_sim.plant_node:main"]},
 )

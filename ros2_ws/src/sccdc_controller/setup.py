@@ -20,6 +20,10 @@ setup(
     entry_points={
         "console_scripts": [
             "sccdc = sccdc_controller.cli:main",
+            "eso_node = sccdc_controller.nodes.eso_node:main",
+            "controller_node = sccdc_controller.nodes.controller_node:main",
+            "recorder_node = sccdc_controller.nodes.recorder_node:main",
+            "composed = sccdc_controller.nodes.composed:main",
         ],
     },
 )

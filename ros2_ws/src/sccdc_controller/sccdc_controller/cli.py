@@ -6,6 +6,11 @@
 ``sccdc simulate CONFIG --controller NAME [--duration S] [--dt S] [--set ...] [--json P] [--out D]``
     Offline sampled-data closed loop; prints a metrics table, writes metrics JSON and,
     with ``--out``, the time series (``series.npz``) and plots.
+``sccdc run CONFIG [--controller NAME] [--duration S] [--bag DIR] [--composed] [--json P] [--out D]``
+    The closed loop over ROS 2 (lockstep sim time): plant, ESO and controller nodes as
+    separate processes plus the recorder; metrics and plots from the recorded bag.
+``sccdc bag-info BAG`` / ``sccdc replay BAG [--topics ...] [--rate R]``
+    What ``ros2 bag info`` says; republish a bag on its original topics.
 ``sccdc params``
     Every parameter with its type, range and description (the names ``--set`` takes).
 """
@@ -124,6 +129,70 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    import time
+
+    from . import analysis
+    from .runner import run_stack
+
+    sets = list(args.sets)
+    if args.duration is not None:
+        sets.append(f"duration_s={args.duration!r}")
+    cfg = cfgmod.load(args.config, sets)
+    law = args.controller or str(cfg["controller.law"])
+    stack = build_stack(cfg, law)
+    report = check(stack, with_run=False)
+    if not report.feasible:
+        print(report.text())
+        return 1
+    out = Path(args.out or f"out/{Path(args.config).stem}-{law}")
+    bag = Path(args.bag) if args.bag else out / time.strftime("bag-%Y%m%d-%H%M%S")
+    if bag.exists():
+        print(f"error: {bag} exists; the recorder never overwrites a bag", file=sys.stderr)
+        return 2
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    mode = "one process (--composed)" if args.composed else "3 node processes + recorder"
+    print(f"sccdc run {args.config} --controller {law}: {cfg.duration_s:g} s, dt {cfg.dt_s:g} s, {mode}; "
+          f"bag {bag}")
+    info = run_stack(args.config, law, cfg.duration_s, cfg.dt_s, bag, sets, args.composed,
+                     storage=args.storage, quiet=args.quiet)
+    res = analysis.result_from_bag(stack, bag, info["wall_s"])
+    feasible = report.feasible and res.barrier_crossed is None
+    m = metrics(stack, res, cfg.duration_s, args.config, feasible)
+    print(_table(m))
+    print(f"  loop rate                   {info['steps'] / info['wall_s']:,.0f} cycles/s (wall, "
+          "start-up included)")
+    summary = analysis.recording_summary(bag)
+    if summary is not None:
+        verdict = "recorded == published" if summary["recorded_equals_published"] else "MESSAGES LOST"
+        print(f"  bag                         {bag} ({summary['splits']} split(s)): {verdict}")
+    json_path = Path(args.json) if args.json else out / "metrics.json"
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(m, indent=2) + "\n", encoding="utf-8")
+    paths = analysis.plots(res, cfg, stack.controller.barriers, out, f"{Path(args.config).stem}: {law} (ROS)")
+    print(f"metrics written to {json_path}; plots to {out}/: " + ", ".join(p.name for p in paths))
+    if res.barrier_crossed is not None:
+        print(f"error: {res.barrier_crossed}", file=sys.stderr)
+        return 1
+    return 0 if summary is None or summary["recorded_equals_published"] else 3
+
+
+def cmd_bag_info(args: argparse.Namespace) -> int:
+    from . import bags
+
+    doc = bags.info(args.bag)
+    print(json.dumps(doc, indent=2) if args.json else bags.info_text(doc))
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from .replay import replay
+
+    count = replay(args.bag, tuple(args.topics) if args.topics else None, args.rate)
+    print(f"replayed {count} messages from {args.bag}")
+    return 0
+
+
 def cmd_params(args: argparse.Namespace) -> int:
     for p in (*cfgmod.SCHEMA, cfgmod.CONSTANT_PARAM):
         length = "" if p.length is None else f"[{p.length}]"
@@ -148,6 +217,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", help="write the metrics JSON here")
     p.add_argument("--out", help="write series.npz and plots into this directory")
     p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser("run", help="closed loop over ROS 2: nodes as processes, recorded to a bag")
+    _add_common(p)
+    p.add_argument("--controller", choices=cfgmod.LAWS, help="default: controller.law of the config")
+    p.add_argument("--duration", type=float, help="run length [s] (default: duration_s)")
+    p.add_argument("--bag", help="bag directory to write (default: OUT/bag-<time>)")
+    p.add_argument("--composed", action="store_true", help="all nodes in one process on one executor")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    p.add_argument("--json", help="metrics JSON (default: OUT/metrics.json)")
+    p.add_argument("--out", help="directory of plots and metrics (default: out/<config>-<law>)")
+    p.add_argument("--quiet", action="store_true", help="show only errors of the nodes")
+    p.set_defaults(func=cmd_run)
+    p = sub.add_parser("bag-info", help="topics, counts, duration and types of a bag")
+    p.add_argument("bag")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_bag_info)
+    p = sub.add_parser("replay", help="republish a bag on its original topics")
+    p.add_argument("bag")
+    p.add_argument("--topics", nargs="+", help="only these topics")
+    p.add_argument("--rate", type=float, default=1.0, help="speed factor; 0 = as fast as possible")
+    p.set_defaults(func=cmd_replay)
     p = sub.add_parser("params", help="list every parameter with its range")
     p.set_defaults(func=cmd_params)
     return parser
@@ -163,6 +252,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SimulationError as exc:
         print(f"simulation error: {exc}", file=sys.stderr)
         return 1
+    except RuntimeError as exc:  # RunError of `run`
+        print(f"run error: {exc}", file=sys.stderr)
+        return 1
+    except ValueError as exc:  # BagError of the bag commands
+        if type(exc).__name__ != "BagError":
+            raise
+        print(f"bag error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -18,3 +18,6 @@ float64 blf
 bool feasible
 # True when some |x_i| > k_ci at this sample.
 bool violation
+# Empty while the law runs; otherwise why it stopped (e.g. "barrier crossed: |z2| = ...").
+# A lockstep run ends with the first status that carries a failure.
+string failure

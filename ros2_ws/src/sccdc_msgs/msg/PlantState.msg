@@ -8,3 +8,6 @@ float64[] x
 # True lumped disturbances Delta_1..Delta_n at this sample (for evaluation only; a real
 # plant leaves this empty). Units of dx_i/dt.
 float64[] delta
+# Input u held over the period that ended at this sample (0 at sample 0): what the plant
+# really applied, so an observer needs no second stream to stay consistent with it.
+float64 u_applied

@@ -108,6 +108,33 @@ SCHEMA: tuple[Param, ...] = (
     _p("rfc.k", "double_array", "RFC linear feedback gains k_i", 0.0, 1e9, lo_open=True, length="n"),
     _p("pi.kp", "double", "PI proportional gain on e = x1d - x1", 0.0, 1e9, default=0.0, required=False),
     _p("pi.ki", "double", "PI integral gain on e = x1d - x1", 0.0, 1e9, default=0.0, required=False),
+    # -- the ROS stack (ignored by the offline tools) ---------------------------------
+    _p("timing.mode", "string",
+       "lockstep: the plant advances one dt_s per command, publishing /clock (deterministic); "
+       "realtime: the plant integrates on a wall-clock timer of period dt_s",
+       choices=("lockstep", "realtime"), default="lockstep", required=False),
+    _p("lockstep.retry_s", "double", "wall time without a command before the plant re-sends its state [s]",
+       1e-3, 60.0, default=0.5, required=False),
+    _p("lockstep.wait", "bool",
+       "lockstep: each node publishes its first sample only once every publisher of it is matched "
+       "with its expected subscribers (plant, ESO, controller, and the recorder when lockstep.recorder)",
+       default=True, required=False),
+    _p("lockstep.recorder", "bool", "lockstep: a recorder subscribes to every stack topic",
+       default=False, required=False),
+    _p("bag.path", "string", "recorder: directory of the bag to write (must not exist)", default="",
+       required=False),
+    _p("bag.storage", "string", "recorder: rosbag2 storage format", choices=("mcap", "sqlite3"),
+       default="mcap", required=False),
+    _p("bag.split_s", "double", "recorder: sim-time length of one bag split [s]", 1e-3, 1e9, default=1.0,
+       required=False),
+    _p("bag.expect_samples", "integer",
+       "recorder: stop once this many plant samples (and what answers them) are recorded; 0: run until "
+       "stopped", 0, 10**12, default=0, required=False),
+    _p("diagnostics.period_s", "double", "controller: sim-time period of /diagnostics [s]", 1e-4, 1e3,
+       default=0.1, required=False),
+    _p("diagnostics.warn_margin", "double",
+       "controller: WARN when a margin k_ci - |x_i| falls below this fraction of k_ci", 0.0, 1.0,
+       default=0.05, required=False),
 )
 
 CONSTANT_PREFIX = "plant.constants."

@@ -268,6 +268,11 @@ def build_eso(cfg: Config, plant: PlantModel) -> EsoBank:
     return EsoBank(plant, observer_channels(cfg, plant))
 
 
+def xe_hat_vector(bank: EsoBank, q: tuple[float, ...] | list[float]) -> list[float]:
+    """Disturbance estimates per channel from one observer state (0 without observer)."""
+    return [0.0 if pos is None else float(q[pos]) for pos in bank.xe_positions()]
+
+
 def xe_hat_series(bank: EsoBank, q: np.ndarray) -> np.ndarray:
     """Disturbance estimates per channel from an observer-state series (0 without observer)."""
     out = np.zeros((q.shape[0], bank.plant.n))

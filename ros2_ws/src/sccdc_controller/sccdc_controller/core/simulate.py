@@ -25,6 +25,49 @@ from .laws import Controller, make_controller
 from .model import PlantFunctions, PlantModel, State, build_plant, compile_plant, rk4_step
 
 
+@dataclass(frozen=True)
+class PlantRuntime:
+    """The compiled plant of a config and its sampled-data step (what the plant node runs)."""
+
+    cfg: Config
+    plant: PlantModel
+    funcs: PlantFunctions
+    constants: State
+
+    @property
+    def x0(self) -> State:
+        return tuple(float(v) for v in self.cfg["plant.x0"])
+
+    def step(self, t_s: float, x: State, u: float) -> State:
+        """``x(t + dt)`` from ``x(t)`` with ``u`` held over the control period."""
+        return rk4_step(self.funcs.rhs, t_s, x, u, self.constants, self.cfg.dt_s,
+                        int(self.cfg["plant.substeps"]))
+
+    def delta(self, t_s: float, x: State) -> tuple[float, ...]:
+        """The true disturbances at ``(t, x)``, for evaluation."""
+        return tuple(float(v) for v in self.funcs.delta((t_s,), x, self.constants))
+
+
+def build_plant_runtime(cfg: Config) -> PlantRuntime:
+    plant = build_plant(cfg)
+    return PlantRuntime(cfg, plant, compile_plant(plant),
+                        tuple(cfg.constants[c] for c in plant.constant_names))
+
+
+@dataclass(frozen=True)
+class ObserverRuntime:
+    """The observers of a config and their discrete step (what the ESO node runs)."""
+
+    bank: EsoBank
+    step: Callable[..., State]
+    q0: State
+
+
+def build_observer_runtime(cfg: Config, plant: PlantModel) -> ObserverRuntime:
+    bank = build_eso(cfg, plant)
+    return ObserverRuntime(bank, bank.compile_step(cfg), bank.initial_state(cfg))
+
+
 @dataclass
 class Stack:
     """Everything built from one config: plant, observers, controller and compiled steps."""
@@ -47,21 +90,21 @@ class Stack:
         return self.bank.initial_state(self.cfg)
 
     def plant_step(self, t_s: float, x: State, u: float) -> State:
-        return rk4_step(self.funcs.rhs, t_s, x, u, self.constants, self.cfg.dt_s,
-                        int(self.cfg["plant.substeps"]))
+        return self.plant_runtime.step(t_s, x, u)
+
+    @property
+    def plant_runtime(self) -> PlantRuntime:
+        return PlantRuntime(self.cfg, self.plant, self.funcs, self.constants)
 
 
 def build_stack(cfg: Config, law: str | None = None, use_cache: bool = True) -> Stack:
     """Build plant, observers and the controller ``law`` (default ``controller.law``)."""
     name = law or str(cfg["controller.law"])
-    plant = build_plant(cfg)
-    bank = build_eso(cfg, plant)
-    ctrl = make_controller(cfg, plant, bank, name, use_cache)
-    return Stack(
-        cfg=cfg, plant=plant, funcs=compile_plant(plant), bank=bank,
-        eso_step=bank.compile_step(cfg), controller=ctrl,
-        constants=tuple(cfg.constants[c] for c in plant.constant_names), law=name,
-    )
+    prt = build_plant_runtime(cfg)
+    ort = build_observer_runtime(cfg, prt.plant)
+    ctrl = make_controller(cfg, prt.plant, ort.bank, name, use_cache)
+    return Stack(cfg=cfg, plant=prt.plant, funcs=prt.funcs, bank=ort.bank, eso_step=ort.step,
+                 controller=ctrl, constants=prt.constants, law=name)
 
 
 @dataclass
@@ -103,7 +146,7 @@ def simulate(stack: Stack, duration_s: float | None = None,
     ctrl = stack.controller
     ctrl.reset()
     compute, advance = ctrl.compute, ctrl.advance
-    eso_step, plant_step = stack.eso_step, stack.plant_step
+    eso_step, plant_step = stack.eso_step, stack.plant_runtime.step
     c = stack.constants
     x, q = stack.x0, stack.q0
     rows: list[tuple[float, ...]] = []

@@ -1,0 +1,133 @@
+"""Plant simulator node: integrates the configured plant with the core's model and integrator.
+
+Lockstep (``timing.mode: lockstep``, the default): publishes sample ``k`` (``/clock`` and
+``plant/state``), waits for the command computed from it, applies it with zero-order hold
+over one ``dt_s`` and publishes sample ``k+1``. The run is deterministic and as fast as the
+middleware allows. If no command arrives within ``lockstep.retry_s`` the current sample is
+sent again (same sequence number; downstream nodes answer repeats from their cache), which
+covers discovery races at start-up.
+
+Real time (``timing.mode: realtime``): a wall-clock timer of period ``dt_s`` integrates with
+the latest command held and publishes every sample, as a sampled real plant would.
+"""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from sccdc_controller.core.simulate import build_plant_runtime
+from sccdc_controller.nodes import common
+from sccdc_msgs.msg import ControlCommand, PlantState
+
+
+class PlantSimNode(Node):
+    """ROS adapter around :class:`sccdc_controller.core.simulate.PlantRuntime`."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("plant_sim", **kwargs)
+        self.cfg = common.declare_config(self)
+        self.rt = build_plant_runtime(self.cfg)
+        self.dt_s = self.cfg.dt_s
+        self.last_k = round(self.cfg.duration_s / self.dt_s)
+        self.k = 0
+        self.x = self.rt.x0
+        self.u_applied = 0.0
+        self.rejected = 0
+        self.started = False
+        self.done = False
+        self.last_progress_wall = time.monotonic()
+        self.state_pub = self.create_publisher(PlantState, common.TOPIC_STATE, common.STACK_QOS)
+        self.clock_pub = self.create_publisher(Clock, common.TOPIC_CLOCK, common.STACK_QOS)
+        self.mode = str(self.cfg["timing.mode"])
+        if self.mode == "lockstep":
+            self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command, common.STACK_QOS)
+            # state: ESO and controller; clock: nobody but the recorder
+            self.gate = common.PeerGate(self, self.cfg, [(self.state_pub, 2, 1), (self.clock_pub, 0, 1)])
+            self.retry_s = float(self.cfg["lockstep.retry_s"])
+            self.timer = self.create_timer(0.01, self.on_lockstep_timer)
+        else:
+            self.u_latest = 0.0
+            self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command_rt,
+                                     common.STACK_QOS)
+            self.timer = self.create_timer(self.dt_s, self.on_realtime_tick)
+        self.get_logger().info(
+            f"plant n = {self.cfg.n}, dt = {self.dt_s:g} s, {self.last_k} steps, mode {self.mode}"
+        )
+
+    def publish_sample(self) -> None:
+        t = self.k * self.dt_s
+        st = common.stamp(t)
+        self.clock_pub.publish(Clock(clock=st))
+        msg = PlantState()
+        msg.header.stamp = st
+        msg.seq = self.k
+        msg.x = list(self.x)
+        msg.delta = list(self.rt.delta(t, self.x))
+        msg.u_applied = self.u_applied
+        self.state_pub.publish(msg)
+
+    # -- lockstep -----------------------------------------------------------------------
+    def on_lockstep_timer(self) -> None:
+        now = time.monotonic()
+        if not self.started:
+            if self.gate.check():
+                self.started = True
+                self.last_progress_wall = now
+                self.publish_sample()
+            return
+        if not self.done and now - self.last_progress_wall > self.retry_s:
+            self.get_logger().warning(f"no command for sample {self.k} within {self.retry_s:g} s; re-sending")
+            self.last_progress_wall = now
+            self.publish_sample()
+
+    def on_command(self, msg: ControlCommand) -> None:
+        if msg.state_seq != self.k or self.done or not self.started:
+            return  # an answer to a repeated sample, already applied
+        u = msg.u
+        if not common.all_finite((u,)):
+            self.rejected += 1
+            self.get_logger().error(f"rejected non-finite command u = {u!r} for sample {self.k}")
+            return
+        if self.k >= self.last_k:
+            self.done = True
+            self.get_logger().info(f"run complete: {self.k} steps, t = {self.k * self.dt_s:g} s")
+            return
+        self.x = self.rt.step(self.k * self.dt_s, self.x, u)
+        self.u_applied = u
+        self.k += 1
+        self.last_progress_wall = time.monotonic()
+        self.publish_sample()
+
+    # -- real time ----------------------------------------------------------------------
+    def on_command_rt(self, msg: ControlCommand) -> None:
+        if common.all_finite((msg.u,)):
+            self.u_latest = msg.u
+        else:
+            self.rejected += 1
+
+    def on_realtime_tick(self) -> None:
+        if self.done:
+            return
+        if not self.started:
+            self.started = True
+            self.publish_sample()
+            return
+        u = self.u_latest
+        self.x = self.rt.step(self.k * self.dt_s, self.x, u)
+        self.u_applied = u
+        self.k += 1
+        self.publish_sample()
+        if self.k >= self.last_k:
+            self.done = True
+            self.get_logger().info(f"run complete: {self.k} steps")
+
+
+def main(args: list[str] | None = None) -> int:
+    return common.run(PlantSimNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

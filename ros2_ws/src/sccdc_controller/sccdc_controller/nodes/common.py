@@ -1,0 +1,241 @@
+"""What every node of the stack shares: parameters from the schema, QoS, topics, main().
+
+Nodes declare every parameter of :data:`sccdc_controller.core.config.SCHEMA` with its
+description, type, range and read-only flag, take the values from ``--params-file``, and
+validate them with the same :func:`~sccdc_controller.core.config.validate` the offline
+tools use. Runtime changes through the standard parameter services go through that
+validation too, then through a node-specific acceptance hook.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..core import config as cfgmod
+from ..core.errors import ConfigError
+
+TOPIC_STATE = "plant/state"
+TOPIC_ESTIMATE = "eso/estimate"
+TOPIC_COMMAND = "controller/command"
+TOPIC_STATUS = "controller/status"
+TOPIC_DIAGNOSTICS = "/diagnostics"
+TOPIC_CLOCK = "/clock"
+
+#: Every stack topic is reliable and keeps all samples: a lockstep loop has one sample in
+#: flight per topic, and the recorder must see every one (KEEP_LAST drops to a slow
+#: subscriber in bursts on these wheels; KEEP_ALL did not).
+STACK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+_TYPES = {
+    "double": Parameter.Type.DOUBLE,
+    "integer": Parameter.Type.INTEGER,
+    "string": Parameter.Type.STRING,
+    "bool": Parameter.Type.BOOL,
+    "double_array": Parameter.Type.DOUBLE_ARRAY,
+    "string_array": Parameter.Type.STRING_ARRAY,
+}
+#: parameters rclpy itself may receive from a params file or the command line
+_ROS_OWN = ("use_sim_time", "start_type_description_service")
+
+
+def _descriptor(decl: cfgmod.Param, name: str) -> ParameterDescriptor:
+    desc = ParameterDescriptor(
+        name=name,
+        description=decl.description,
+        read_only=decl.read_only,
+        additional_constraints=f"valid: {decl.range_text()}"
+        + (f", length {decl.length}" if decl.length is not None else ""),
+    )
+    finite = math.isfinite(decl.lo) and math.isfinite(decl.hi)
+    if decl.kind == "double" and finite:
+        desc.floating_point_range = [FloatingPointRange(from_value=float(decl.lo), to_value=float(decl.hi))]
+    elif decl.kind == "integer" and finite:
+        desc.integer_range = [IntegerRange(from_value=int(decl.lo), to_value=int(decl.hi))]
+    return desc
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+        return list(value)
+    return value
+
+
+def declare_config(node: Node) -> cfgmod.Config:
+    """Declare the schema on ``node`` and return the validated configuration.
+
+    Raises :class:`ConfigError` naming the parameter on a missing, unknown, mistyped or
+    out-of-range value.
+    """
+    # rclpy keeps the --params-file values here until each is declared; the constant
+    # names of an example (plant.constants.*) are only known from them.
+    overrides: dict[str, Parameter] = dict(getattr(node, "_parameter_overrides", {}))
+    for name in overrides:
+        if name.startswith(_ROS_OWN) or name.startswith("qos_overrides."):
+            continue
+        cfgmod.declaration(name)  # unknown names fail here, with a suggestion
+    names = [p.name for p in cfgmod.SCHEMA] + sorted(
+        n for n in overrides if n.startswith(cfgmod.CONSTANT_PREFIX)
+    )
+    for name in names:
+        decl = cfgmod.declaration(name)
+        desc = _descriptor(decl, name)
+        try:
+            if name in overrides or (decl.default is None and not decl.required):
+                # typed but unset when optional without default (eso.xhat0 defaults to x(0))
+                node.declare_parameter(name, _TYPES[decl.kind], desc)
+            elif decl.default is not None:
+                default = list(decl.default) if isinstance(decl.default, (list, tuple)) else decl.default
+                if decl.kind == "double":
+                    default = float(default)
+                node.declare_parameter(name, default, desc)
+            elif decl.required:
+                raise ConfigError(f"missing required parameter {name!r} ({decl.description})")
+        except ParameterException as exc:
+            given = overrides[name].value if name in overrides else decl.default
+            raise ConfigError(
+                f"{name} = {given!r}: expected {decl.kind} in {decl.range_text()} ({exc})"
+            ) from None
+    return cfgmod.Config(cfgmod.validate(current_values(node), f"node {node.get_name()}"),
+                         f"node {node.get_name()}")
+
+
+def current_values(node: Node) -> dict[str, Any]:
+    """The node's declared schema parameters as a raw dict (for validation)."""
+    out: dict[str, Any] = {}
+    for name, param in node._parameters.items():
+        if name.startswith(_ROS_OWN) or name.startswith("qos_overrides."):
+            continue
+        if param.type_ != Parameter.Type.NOT_SET:
+            out[name] = _plain(param.value)
+    return out
+
+
+def on_parameter_change(
+    node: Node, accept: Callable[[cfgmod.Config], str | None]
+) -> None:
+    """Validate runtime changes with the schema, then ``accept(new_cfg)`` (None or a reason)."""
+
+    def callback(params: list[Parameter]) -> SetParametersResult:
+        raw = current_values(node)
+        for p in params:
+            if p.name not in raw and not p.name.startswith(cfgmod.CONSTANT_PREFIX):
+                try:
+                    cfgmod.declaration(p.name)
+                except ConfigError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+            raw[p.name] = _plain(p.value)
+        try:
+            new_cfg = cfgmod.Config(cfgmod.validate(raw, f"node {node.get_name()}"))
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        reason = accept(new_cfg)
+        if reason:
+            node.get_logger().warning(f"parameter change refused: {reason}")
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(callback)
+
+
+class PeerGate:
+    """Holds a node's first output until its publishers are matched with their subscribers.
+
+    A sample published before a subscriber is matched is lost to it; in lockstep the plant
+    re-sends its sample until answered, so a node that is not ready yet simply drops the
+    sample. Expected counts come from the stack's layout (who subscribes to what).
+    """
+
+    def __init__(self, node: Node, cfg: cfgmod.Config, expected: list[tuple[Any, int, int]]) -> None:
+        rec = 1 if cfg["lockstep.recorder"] else 0
+        self.enabled = bool(cfg["lockstep.wait"]) and cfg["timing.mode"] == "lockstep"
+        self.expected = [(pub, base + rec * per_rec) for pub, base, per_rec in expected]
+        self.ready = not self.enabled
+        self.node = node
+
+    def check(self) -> bool:
+        if not self.ready:
+            self.ready = all(pub.get_subscription_count() >= want for pub, want in self.expected)
+            if self.ready:
+                self.node.get_logger().info("every publisher matched; lockstep can start")
+        return self.ready
+
+
+def stamp(t_s: float) -> Time:
+    """``builtin_interfaces/Time`` of a sim time in seconds (nanosecond rounding)."""
+    ns = round(t_s * 1e9)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def all_finite(values: Any) -> bool:
+    return all(-math.inf < v < math.inf for v in values)
+
+
+EXECUTORS = ("events", "single")
+
+
+def make_executor(kind: str | None = None) -> Any:
+    """``rclpy.experimental.EventsExecutor`` (``events``) or ``SingleThreadedExecutor``.
+
+    ``kind`` defaults to ``$SCCDC_EXECUTOR``, else ``events``: on this machine it runs the
+    lockstep loop at about twice the rate of the default executor (bench/ros_bench.py).
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    kind = kind or os.environ.get("SCCDC_EXECUTOR", "events")
+    if kind not in EXECUTORS:
+        raise ConfigError(f"SCCDC_EXECUTOR = {kind!r}: expected one of {', '.join(EXECUTORS)}")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def run(make: Callable[[], Node], args: list[str] | None = None) -> int:
+    """The Jazzy ``main()`` of demo_nodes_py: init, spin, clean shutdown; config errors exit 2."""
+    rclpy.init(args=args)
+    node: Node | None = None
+    code = 0
+    try:
+        executor = make_executor()
+        node = make()
+        executor.add_node(node)
+        # spin_once in a loop: EventsExecutor.spin() fired no timer and ignored SIGINT and
+        # SIGTERM here (rclpy 7.1.6); spin_once does both
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f"config error: {exc}", file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            closer = getattr(node, "close", None)
+            if closer is not None:
+                closer()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,202 @@
+"""Controller node: the configured law on matching state and estimate samples.
+
+Publishes ``controller/command`` (the input for that sample), ``controller/status``
+(``z_i``, barriers, margins, BLF value, flags) and ``/diagnostics``. The law runs when the
+state and the estimate of the same sample are both in; a repeated sample is answered
+from the cache. Gains change at runtime through the parameter services: a change is
+validated against the schema, refused when the law evaluated with it at the current
+sample would cross a barrier, and otherwise takes effect on the next sample.
+
+A barrier crossing means the law is undefined: no command is sent, the status says
+``feasible = false`` and ``/diagnostics`` goes to ERROR, which ends a lockstep run.
+"""
+
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+
+from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantState
+
+from ..core.config import Config
+from ..core.errors import BarrierCrossedError
+from ..core.laws import BacksteppingController, PiController
+from ..core.simulate import build_stack
+from . import common
+
+
+def blf_value(b: tuple[float, ...], L: tuple[float, ...], z: list[float]) -> float:
+    """``V_n = sum_i (b_i / 2) log(L_i^2 / (L_i^2 - z_i^2))``, for ``|z_i| < L_i`` only."""
+    return sum(0.5 * bi * math.log(Li * Li / (Li * Li - zi * zi)) for bi, Li, zi in zip(b, L, z, strict=True))
+
+
+class ControllerNode(Node):
+    """ROS adapter around the core's controllers."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("controller", **kwargs)
+        self.cfg = common.declare_config(self)
+        self.stack = build_stack(self.cfg)
+        self.ctrl = self.stack.controller
+        self.law = self.stack.law
+        self.n = self.cfg.n
+        self.nq = len(self.stack.bank.state_names)
+        self.dt_s = self.cfg.dt_s
+        self.k_c = tuple(float(v) for v in self.cfg["plant.k_c"])
+        self.state: PlantState | None = None
+        self.estimate: EsoEstimate | None = None
+        self.last_seq: int | None = None
+        self.out_seq = 0
+        self.cached: ControlCommand | None = None
+        self.pending_params: tuple[float, ...] | None = None
+        self.pending_pi: tuple[float, float] | None = None
+        self.counters = {"rejected": 0, "repeats": 0}
+        self.failed: str | None = None
+        self.worst_level = DiagnosticStatus.OK
+        self.diag_every = max(1, round(float(self.cfg["diagnostics.period_s"]) / self.dt_s))
+        self.warn_margin = float(self.cfg["diagnostics.warn_margin"])
+        self.cmd_pub = self.create_publisher(ControlCommand, common.TOPIC_COMMAND, common.STACK_QOS)
+        self.status_pub = self.create_publisher(ConstraintStatus, common.TOPIC_STATUS, common.STACK_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.STACK_QOS)
+        self.create_subscription(PlantState, common.TOPIC_STATE, self.on_state, common.STACK_QOS)
+        self.create_subscription(EsoEstimate, common.TOPIC_ESTIMATE, self.on_estimate, common.STACK_QOS)
+        # command: plant and ESO; status: nobody but the recorder
+        self.gate = common.PeerGate(self, self.cfg, [(self.cmd_pub, 2, 1), (self.status_pub, 0, 1),
+                                                     (self.diag_pub, 0, 1)])
+        common.on_parameter_change(self, self.accept)
+        self.get_logger().info(f"law {self.law}, n = {self.n}")
+
+    # -- runtime gain changes ------------------------------------------------------------
+    def accept(self, cfg: Config) -> str | None:
+        if str(cfg["controller.law"]) != self.law:
+            return "controller.law cannot change while the loop runs; restart the node"
+        findings = self.stack.bank.hurwitz_findings(cfg)
+        if findings:
+            return "; ".join(findings)
+        if isinstance(self.ctrl, PiController):
+            self.pending_pi = (float(cfg["pi.kp"]), float(cfg["pi.ki"]))
+            return None
+        params = self.ctrl.param_vector(cfg)
+        if self.state is not None and self.estimate is not None:
+            t = self.state.seq * self.dt_s
+            try:
+                self.ctrl.fn((t,), tuple(self.state.x), tuple(self.estimate.q), params)
+            except BarrierCrossedError as exc:
+                return (f"infeasible at the current sample (t = {t:.6g} s): with these gains "
+                        f"|z{exc.index}| = {abs(exc.z):.6g} would reach L{exc.index} = {exc.L:.6g}")
+            except (ZeroDivisionError, ValueError, OverflowError) as exc:
+                return f"the law cannot be evaluated with these gains: {exc}"
+        self.pending_params = params
+        return None
+
+    # -- loop ------------------------------------------------------------------------------
+    def on_state(self, msg: PlantState) -> None:
+        if len(msg.x) != self.n or not common.all_finite(msg.x):
+            self.counters["rejected"] += 1
+            return
+        self.state = msg
+        self.try_step()
+
+    def on_estimate(self, msg: EsoEstimate) -> None:
+        if len(msg.q) != self.nq or not common.all_finite(msg.q):
+            self.counters["rejected"] += 1
+            return
+        self.estimate = msg
+        self.try_step()
+
+    def try_step(self) -> None:
+        st, est = self.state, self.estimate
+        if st is None or est is None or st.seq != est.state_seq:
+            return
+        seq = st.seq
+        if self.last_seq is not None and seq <= self.last_seq:
+            if seq == self.last_seq and self.cached is not None:
+                self.counters["repeats"] += 1
+                self.cmd_pub.publish(self.cached)
+            return
+        if self.failed is not None or not self.gate.check():
+            return
+        self.last_seq = seq
+        if self.pending_params is not None and isinstance(self.ctrl, BacksteppingController):
+            self.ctrl.params, self.pending_params = self.pending_params, None
+            self.get_logger().info(f"new gains in effect from sample {seq}")
+        if self.pending_pi is not None and isinstance(self.ctrl, PiController):
+            (self.ctrl.kp, self.ctrl.ki), self.pending_pi = self.pending_pi, None
+        t = seq * self.dt_s
+        x = tuple(st.x)
+        try:
+            out = self.ctrl.compute(t, x, tuple(est.q))
+        except BarrierCrossedError as exc:
+            self.fail(st, str(exc.at(t)), z=[exc.z])
+            return
+        except (ZeroDivisionError, ValueError, OverflowError) as exc:
+            self.fail(st, f"control law failed at t = {t:.6g} s: {exc}", z=[])
+            return
+        u = out[0]
+        if not common.all_finite((u,)):
+            self.fail(st, f"non-finite input u = {u!r} at t = {t:.6g} s", z=[])
+            return
+        self.ctrl.advance(t, x, self.dt_s)
+        cmd = ControlCommand()
+        cmd.header.stamp = st.header.stamp
+        cmd.seq = self.out_seq
+        cmd.state_seq = seq
+        cmd.u = u
+        self.cached = cmd
+        self.cmd_pub.publish(cmd)
+        z = list(out[1:1 + (self.n if isinstance(self.ctrl, BacksteppingController) else 1)])
+        self.publish_status(st, z, feasible=True)
+        self.out_seq += 1
+
+    def fail(self, st: PlantState, why: str, z: list[float]) -> None:
+        self.failed = why
+        self.get_logger().error(why)
+        self.publish_status(st, z, feasible=False)
+        self.publish_diagnostics(st, [k - abs(v) for k, v in zip(self.k_c, st.x, strict=True)], why)
+
+    def publish_status(self, st: PlantState, z: list[float], feasible: bool) -> None:
+        margins = [k - abs(v) for k, v in zip(self.k_c, st.x, strict=True)]
+        msg = ConstraintStatus()
+        msg.header.stamp = st.header.stamp
+        msg.seq = self.out_seq
+        msg.state_seq = st.seq
+        msg.controller = self.law
+        msg.z = z
+        barriers = self.ctrl.barriers
+        msg.barrier = list(barriers) if barriers is not None else []
+        b = self.ctrl.b
+        msg.blf = (blf_value(b, barriers, z) if feasible and b is not None and barriers is not None
+                   and len(z) == len(barriers) else 0.0)
+        msg.violation = any(m < 0.0 for m in margins)
+        msg.feasible = feasible and not msg.violation
+        msg.failure = "" if feasible else (self.failed or "law failed")
+        self.status_pub.publish(msg)
+        if not feasible or msg.violation or st.seq % self.diag_every == 0:
+            self.publish_diagnostics(st, margins, None if feasible else self.failed)
+
+    def publish_diagnostics(self, st: PlantState, margins: list[float], failure: str | None) -> None:
+        worst = min(m / k for m, k in zip(margins, self.k_c, strict=True))
+        if failure is not None or worst < 0.0:
+            level, text = DiagnosticStatus.ERROR, failure or f"constraint violated (margin {worst:.3g} k_c)"
+        elif worst < self.warn_margin:
+            level, text = DiagnosticStatus.WARN, f"within {worst:.3g} k_c of a constraint"
+        else:
+            level, text = DiagnosticStatus.OK, "inside every constraint"
+        status = DiagnosticStatus(level=level, name="sccdc/controller", message=text, hardware_id="sccdc")
+        status.values = [KeyValue(key=f"margin_x{i + 1}", value=f"{m:.6g}") for i, m in enumerate(margins)]
+        status.values += [KeyValue(key="law", value=self.law), KeyValue(key="sample", value=str(st.seq))]
+        status.values += [KeyValue(key=k, value=str(v)) for k, v in self.counters.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = st.header.stamp
+        arr.status = [status]
+        self.diag_pub.publish(arr)
+
+
+def main(args: list[str] | None = None) -> int:
+    return common.run(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

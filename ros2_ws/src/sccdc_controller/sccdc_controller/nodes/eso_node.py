@@ -1,0 +1,106 @@
+"""ESO node: observer state from the plant's samples, published for the controller.
+
+On sample ``k`` it steps ``q_{k-1} -> q_k`` with ``(x_{k-1}, x_k, u_{k-1})``, exactly the
+call the offline simulator makes, and publishes ``q_k``. The applied input comes with the
+sample (``PlantState.u_applied``), so the estimate cannot race the command topic; the
+command stream is still watched, and a command the plant did not apply is reported.
+A repeated sample is answered from the cache; a sample that skips numbers is stepped once
+and counted (real-time mode can lose samples; lockstep cannot).
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+
+from sccdc_msgs.msg import ControlCommand, EsoEstimate, PlantState
+
+from ..core.config import Config
+from ..core.eso import xe_hat_vector
+from ..core.simulate import build_observer_runtime, build_plant_runtime
+from . import common
+
+
+class EsoNode(Node):
+    """ROS adapter around :class:`sccdc_controller.core.simulate.ObserverRuntime`."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("eso", **kwargs)
+        self.cfg = common.declare_config(self)
+        self.plant = build_plant_runtime(self.cfg)
+        self.rt = build_observer_runtime(self.cfg, self.plant.plant)
+        self.constants = self.plant.constants
+        self.n = self.cfg.n
+        self.last_seq: int | None = None
+        self.out_seq = 0
+        self.x_prev: tuple[float, ...] = ()
+        self.q = self.rt.q0
+        self.cached: EsoEstimate | None = None
+        self.counters = {"rejected": 0, "gaps": 0, "repeats": 0, "command_mismatch": 0}
+        self.commands: dict[int, float] = {}
+        self.pub = self.create_publisher(EsoEstimate, common.TOPIC_ESTIMATE, common.STACK_QOS)
+        self.create_subscription(PlantState, common.TOPIC_STATE, self.on_state, common.STACK_QOS)
+        self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command, common.STACK_QOS)
+        self.gate = common.PeerGate(self, self.cfg, [(self.pub, 1, 1)])  # controller (+ recorder)
+        self.pending: Config | None = None
+        common.on_parameter_change(self, self.accept)
+        self.get_logger().info(f"observers {list(self.rt.bank.state_names)}")
+
+    def accept(self, cfg: Config) -> str | None:
+        findings = self.rt.bank.hurwitz_findings(cfg)
+        if findings:
+            return "; ".join(findings)
+        self.pending = cfg
+        return None
+
+    def on_command(self, msg: ControlCommand) -> None:
+        self.commands[msg.state_seq] = msg.u
+        if len(self.commands) > 64:
+            self.commands.pop(min(self.commands))
+
+    def on_state(self, msg: PlantState) -> None:
+        x = tuple(msg.x)
+        if len(x) != self.n or not common.all_finite(x) or not common.all_finite((msg.u_applied,)):
+            self.counters["rejected"] += 1
+            self.get_logger().error(f"rejected state sample {msg.seq}: x = {list(msg.x)}")
+            return
+        seq = msg.seq
+        if not self.gate.check():
+            return  # not matched yet: the plant re-sends the sample
+        if self.last_seq is not None and seq == self.last_seq and self.cached is not None:
+            self.counters["repeats"] += 1
+            self.pub.publish(self.cached)
+            return
+        if self.last_seq is not None and seq < self.last_seq:
+            self.counters["rejected"] += 1
+            return
+        if self.pending is not None:
+            self.cfg, self.pending = self.pending, None
+            self.rt = build_observer_runtime(self.cfg, self.plant.plant)
+        if self.last_seq is None or seq == 0:
+            self.q = self.rt.q0 if seq == 0 else self.q
+        else:
+            if seq != self.last_seq + 1:
+                self.counters["gaps"] += 1
+            sent = self.commands.get(seq - 1)
+            if sent is not None and sent != msg.u_applied:
+                self.counters["command_mismatch"] += 1
+            self.q = self.rt.step(self.x_prev, x, (msg.u_applied,), self.q, self.constants)
+        self.x_prev = x
+        self.last_seq = seq
+        out = EsoEstimate()
+        out.header.stamp = msg.header.stamp
+        out.seq = self.out_seq
+        self.out_seq += 1
+        out.state_seq = seq
+        out.q = list(self.q)
+        out.xe_hat = xe_hat_vector(self.rt.bank, self.q)
+        self.cached = out
+        self.pub.publish(out)
+
+
+def main(args: list[str] | None = None) -> int:
+    return common.run(EsoNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

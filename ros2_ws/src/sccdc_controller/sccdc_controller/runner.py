@@ -1,0 +1,186 @@
+"""``sccdc run``: bring the stack up as OS processes, record, stop cleanly, report.
+
+The nodes are started through their installed executables, found the way ``ros2 run``
+finds them (``<prefix>/lib/<package>/<executable>`` through ``ament_index_python``), each
+with ``--ros-args --params-file CONFIG`` plus the run's overrides. Their output is
+streamed with a node prefix; the recorder's progress lines drive a progress display in
+sim seconds. The run ends when the recorder has every sample; then every process gets
+SIGINT, and whatever is still alive after a grace period SIGKILL, by PID, so nothing is
+left behind, also on Ctrl-C. Metrics are computed from the recorded bag.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+EXECUTABLES = {
+    "recorder": ("sccdc_controller", "recorder_node"),
+    "eso": ("sccdc_controller", "eso_node"),
+    "controller": ("sccdc_controller", "controller_node"),
+    "plant": ("plant_sim", "plant_sim"),
+}
+COMPOSED = ("sccdc_controller", "composed")
+
+
+class RunError(RuntimeError):
+    """The stack could not be run to the end; the message says which process and why."""
+
+
+def executable(package: str, name: str) -> Path:
+    """Where ``ros2 run package name`` would look."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = Path(get_package_prefix(package))
+    except PackageNotFoundError:
+        raise RunError(f"package {package!r} is not installed (run bin/bootstrap)") from None
+    path = prefix / "lib" / package / name
+    if not os.access(path, os.X_OK):
+        raise RunError(f"{path}: executable of {package}/{name} missing (run bin/bootstrap)")
+    return path
+
+
+@dataclass
+class Proc:
+    name: str
+    popen: subprocess.Popen[str]
+    threads: list[threading.Thread] = field(default_factory=list)
+
+
+class Stack:
+    """Processes of one run."""
+
+    def __init__(self, quiet: bool = False) -> None:
+        self.procs: list[Proc] = []
+        self.progress_t = 0.0
+        self.progress_wall = time.monotonic()
+        self.quiet = quiet
+        self.lock = threading.Lock()
+        self.log: list[str] = []
+
+    def _pump(self, name: str, stream: IO[str], err: bool) -> None:
+        for raw in stream:
+            line = raw.rstrip("\n")
+            if line.startswith("SCCDC_PROGRESS "):
+                self.progress_t = float(line.split()[1])
+                self.progress_wall = time.monotonic()
+                continue
+            with self.lock:
+                self.log.append(f"[{name}] {line}")
+                if not self.quiet or (err and ("ERROR" in line or "error" in line)):
+                    print(f"\r[{name}] {line}", file=sys.stderr, flush=True)
+
+    def start(self, name: str, argv: list[str], env: dict[str, str]) -> Proc:
+        popen = subprocess.Popen(  # noqa: S603 - our own installed executables, no shell
+            argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+            start_new_session=True, bufsize=1,
+        )
+        proc = Proc(name, popen)
+        for stream, err in ((popen.stdout, False), (popen.stderr, True)):
+            assert stream is not None
+            th = threading.Thread(target=self._pump, args=(name, stream, err), daemon=True)
+            th.start()
+            proc.threads.append(th)
+        self.procs.append(proc)
+        return proc
+
+    def stop(self, grace_s: float = 5.0) -> dict[str, int]:
+        """SIGINT every live process, then SIGKILL after ``grace_s``; return exit codes."""
+        for p in self.procs:
+            if p.popen.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(p.popen.pid, signal.SIGINT)
+        deadline = time.monotonic() + grace_s
+        for p in self.procs:
+            left = max(0.0, deadline - time.monotonic())
+            try:
+                p.popen.wait(timeout=left)
+            except subprocess.TimeoutExpired:
+                print(f"[{p.name}] did not stop within {grace_s:g} s; killing PID {p.popen.pid}",
+                      file=sys.stderr)
+                os.killpg(p.popen.pid, signal.SIGKILL)
+                p.popen.wait()
+        for p in self.procs:
+            for th in p.threads:
+                th.join(timeout=1.0)
+        return {p.name: int(p.popen.returncode) for p in self.procs}
+
+
+def ros_args(config: str, sets: list[str], extra: dict[str, Any]) -> list[str]:
+    args = ["--ros-args", "--params-file", config]
+    for text in sets:
+        name, value = text.split("=", 1)
+        args += ["-p", f"{name}:={value}"]
+    for name, value in extra.items():
+        args += ["-p", f"{name}:={value}"]
+    return args
+
+
+def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, sets: list[str],
+              composed: bool, storage: str = "mcap", quiet: bool = False,
+              stall_s: float = 30.0) -> dict[str, Any]:
+    """Run the stack to the end of ``duration_s``; return wall time, exit codes, log tail."""
+    if os.environ.get("ROS_SECURITY_ENABLE", "").lower() == "true":
+        raise RunError("ROS_SECURITY_ENABLE=true, but these ROS 2 wheels have no DDS security "
+                       "plugins (SROS2); refusing to run unsecured. Unset it to run without security.")
+    steps = round(duration_s / dt_s)
+    common_extra: dict[str, Any] = {"controller.law": law, "duration_s": repr(duration_s),
+                                    "lockstep.recorder": "true"}
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    stack = Stack(quiet=quiet)
+    start = time.monotonic()
+    interactive = sys.stderr.isatty()
+    try:
+        if composed:
+            extra = dict(common_extra, **{"bag.path": str(bag), "bag.expect_samples": steps + 1,
+                                          "bag.storage": storage})
+            main = stack.start("composed", [str(executable(*COMPOSED)), *ros_args(config, sets, extra)],
+                               env)
+        else:
+            rec_extra = dict(common_extra, **{"bag.path": str(bag), "bag.expect_samples": steps + 1,
+                                              "bag.storage": storage})
+            main = stack.start("recorder", [str(executable(*EXECUTABLES["recorder"])),
+                                            *ros_args(config, sets, rec_extra)], env)
+            for name in ("eso", "controller"):
+                argv = [str(executable(*EXECUTABLES[name])), *ros_args(config, sets, common_extra)]
+                stack.start(name, argv, env)
+            stack.start("plant", [str(executable(*EXECUTABLES["plant"])),
+                                  *ros_args(config, sets, common_extra)], env)
+        last_shown = -1.0
+        while main.popen.poll() is None:
+            time.sleep(0.1)
+            for p in stack.procs:
+                if p is not main and p.popen.poll() is not None:
+                    raise RunError(f"{p.name} exited with code {p.popen.returncode} before the run ended")
+            if time.monotonic() - stack.progress_wall > stall_s:
+                raise RunError(f"no progress for {stall_s:g} s at t = {stack.progress_t:g} s")
+            if interactive and stack.progress_t != last_shown:
+                last_shown = stack.progress_t
+                pct = 100.0 * stack.progress_t / duration_s if duration_s else 100.0
+                rate = stack.progress_t / dt_s / max(time.monotonic() - start, 1e-9)
+                print(f"\r  running: t = {stack.progress_t:8.4f} / {duration_s:g} s ({pct:5.1f} %), "
+                      f"{rate:,.0f} cycles/s", end="", file=sys.stderr, flush=True)
+        if interactive:
+            print(file=sys.stderr)
+    except KeyboardInterrupt:
+        codes = stack.stop()
+        raise RunError(f"interrupted; stopped every process ({codes})") from None
+    except BaseException:
+        stack.stop()
+        raise
+    wall = time.monotonic() - start
+    codes = stack.stop()
+    bad = {k: v for k, v in codes.items() if v not in (0, -signal.SIGINT)}
+    if bad:
+        tail = "\n".join(stack.log[-20:])
+        raise RunError(f"processes failed: {bad}\n{tail}")
+    return {"wall_s": wall, "steps": steps, "codes": codes, "log": stack.log}
