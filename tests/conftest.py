@@ -10,6 +10,10 @@ from typing import Any
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# ROS tests get their own domain and stay on this host, so parallel runs do not cross-talk
+os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_SECURITY_ENABLE", None)
 sys.path.insert(0, str(ROOT / "ros2_ws" / "src" / "sccdc_controller"))
 
 from sccdc_controller.core import config as cfgmod  # noqa: E402

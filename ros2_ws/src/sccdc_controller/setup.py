@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = "sccdc_controller"
@@ -10,6 +12,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+        # the example configs live at the repository root (one source of truth); installed
+        # here so a launch file on a full ROS 2 install finds them
+        ("share/" + package_name + "/config", glob("../../../config/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

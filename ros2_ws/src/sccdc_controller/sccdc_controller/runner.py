@@ -12,6 +12,7 @@ left behind, also on Ctrl-C. Metrics are computed from the recorded bag.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -179,6 +180,11 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
         raise
     wall = time.monotonic() - start
     codes = stack.stop()
+    # what produced the bag, so a replay can rebuild the same nodes without the checkout
+    (bag / "run.json").write_text(json.dumps({
+        "config": config, "config_text": Path(config).read_text(encoding="utf-8"), "sets": sets,
+        "controller": law, "duration_s": duration_s, "dt_s": dt_s, "composed": composed,
+    }, indent=2) + "\n", encoding="utf-8")
     bad = {k: v for k, v in codes.items() if v not in (0, -signal.SIGINT)}
     if bad:
         tail = "\n".join(stack.log[-20:])

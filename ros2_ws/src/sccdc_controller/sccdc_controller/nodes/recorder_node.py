@@ -133,16 +133,13 @@ class RecorderNode(Node):
         last = self.expect - 1
         return all(self.answered[t] >= last for t in _LOOP)
 
-    def drain(self, spin: Any = None, seconds: float = 0.3) -> None:
+    def drain(self, spin: Any, seconds: float = 0.3) -> None:
         """Keep recording what is still in flight (clock, diagnostics) for a moment."""
         self.finished = False
         self.draining = True
         end = time.monotonic() + seconds
         while rclpy.ok() and time.monotonic() < end:
-            if spin is None:
-                rclpy.spin_once(self, timeout_sec=0.02)
-            else:
-                spin()
+            spin()
         self.finished = True
 
     def audit(self) -> dict[str, Any]:
@@ -180,10 +177,13 @@ def main(args: list[str] | None = None) -> int:
     node: RecorderNode | None = None
     code = 0
     try:
+        executor = common.make_executor()
         node = RecorderNode()
+        executor.add_node(node)
         while rclpy.ok() and not node.finished:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        node.drain()
+            executor.spin_once(timeout_sec=0.1)
+        if node.finished:
+            node.drain(lambda: executor.spin_once(timeout_sec=0.02))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError as exc:

@@ -1,0 +1,70 @@
+rosbag2_bagfile_information:
+  compression_format: ''
+  compression_mode: ''
+  custom_data: null
+  duration:
+    nanoseconds: 20000000
+  files:
+  - duration:
+      nanoseconds: 20000000
+    message_count: 1006
+    path: 000.mcap
+    starting_time:
+      nanoseconds_since_epoch: 0
+  message_count: 1006
+  relative_file_paths:
+  - 000.mcap
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 0
+  storage_identifier: mcap
+  topics_with_message_count:
+  - message_count: 201
+    topic_metadata:
+      name: /plant/state
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sccdc_msgs/msg/PlantState
+      type_description_hash: 
+        RIHS01_aeed5430e8fa867b2aca4afee22467e531d2e927f45de2ed210c8d19aa29d570
+  - message_count: 201
+    topic_metadata:
+      name: /eso/estimate
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sccdc_msgs/msg/EsoEstimate
+      type_description_hash: 
+        RIHS01_dd8523fdc7efd89feab20c579b2c52ee660f59f1c958421160bcc3e856019231
+  - message_count: 201
+    topic_metadata:
+      name: /controller/command
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sccdc_msgs/msg/ControlCommand
+      type_description_hash: 
+        RIHS01_1644bde70034beb26935eef4236f0489c11fda606ca671252d6fb5bafaa8d9c9
+  - message_count: 201
+    topic_metadata:
+      name: /controller/status
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sccdc_msgs/msg/ConstraintStatus
+      type_description_hash: 
+        RIHS01_b312811e8eb7f0d20bf0378722d574aa3b908906762d88f396658aee66ce863b
+  - message_count: 1
+    topic_metadata:
+      name: /diagnostics
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: diagnostic_msgs/msg/DiagnosticArray
+      type_description_hash: 
+        RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+  - message_count: 201
+    topic_metadata:
+      name: /clock
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: rosgraph_msgs/msg/Clock
+      type_description_hash: 
+        RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+  version: 9

@@ -1,0 +1,400 @@
+"""The ROS 2 stack: lockstep equals offline, bag replay regressions, parameters, layout, bags."""
+
+from __future__ import annotations
+
+import ast
+import json
+import math
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from conftest import EXAMPLES, ROOT
+
+rclpy = pytest.importorskip("rclpy", reason="ROS 2 wheels not importable (run through bin/test)")
+
+from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
+from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+
+from sccdc_controller import bags, runner  # noqa: E402
+from sccdc_controller.core import config as cfgmod  # noqa: E402
+from sccdc_controller.core.simulate import build_stack, simulate  # noqa: E402
+from sccdc_controller.nodes.common import STACK_QOS  # noqa: E402
+from sccdc_msgs.msg import ControlCommand, EsoEstimate, PlantState  # noqa: E402
+
+GOLDEN = ROOT / "tests" / "data"
+
+
+# ------------------------------------------------------------------------------------
+# helpers
+# ------------------------------------------------------------------------------------
+def _golden_config(bag: Path, tmp_path: Path) -> tuple[Path, list[str], dict[str, Any]]:
+    run = json.loads((bag / "run.json").read_text())
+    path = tmp_path / "config.yaml"
+    path.write_text(run["config_text"])
+    return path, list(run["sets"]), run
+
+
+@pytest.fixture
+def ros_context(request: pytest.FixtureRequest) -> Iterator[Callable[[Path, list[str]], None]]:
+    """``init(config, extra -p args)``: rclpy for in-process nodes, shut down afterwards."""
+
+    def init(config: Path, params: list[str]) -> None:
+        args = ["test", "--ros-args", "--params-file", str(config), "-p", "lockstep.wait:=false"]
+        for p in params:
+            args += ["-p", p]
+        rclpy.init(args=args)
+
+    yield init
+    rclpy.try_shutdown()
+
+
+def _spin_until(executor: Any, done: Callable[[], bool], timeout_s: float = 10.0) -> None:
+    end = time.monotonic() + timeout_s
+    while not done():
+        assert time.monotonic() < end, "timed out waiting for the node"
+        executor.spin_once(timeout_sec=0.01)
+
+
+def _recorded(bag: Path, topic: str) -> list[Any]:
+    return [msg for t, _, msg in bags.messages(bag, (topic,)) if t == topic]
+
+
+def _sets_as_params(sets: list[str]) -> list[str]:
+    return [s.replace("=", ":=", 1) for s in sets]
+
+
+# ------------------------------------------------------------------------------------
+# layout
+# ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("pkg_exe", [*runner.EXECUTABLES.values(), runner.COMPOSED])
+def test_each_executable_is_where_ros2_run_looks(pkg_exe: tuple[str, str]) -> None:
+    from ament_index_python.packages import get_package_prefix
+
+    pkg, exe = pkg_exe
+    path = Path(get_package_prefix(pkg)) / "lib" / pkg / exe
+    assert path.is_file() and path.stat().st_mode & 0o111
+    assert runner.executable(pkg, exe) == path
+
+
+def test_launch_file_parses_and_names_existing_executables_and_params() -> None:
+    from ament_index_python.packages import get_package_share_directory
+
+    share = Path(get_package_share_directory("sccdc_controller"))
+    launch = share / "launch" / "sccdc.launch.py"
+    tree = ast.parse(launch.read_text())
+    nodes = []
+    for call in ast.walk(tree):
+        if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "Node":
+            kw = {k.arg: k.value for k in call.keywords}
+            nodes.append((kw["package"].value, kw["executable"].value))  # type: ignore[attr-defined]
+    assert sorted(nodes) == sorted(runner.EXECUTABLES.values())
+    for pkg, exe in nodes:
+        runner.executable(pkg, exe)
+    assert (share / "config" / "example1.yaml").is_file()
+    assert (share / "config" / "example2.yaml").is_file()
+
+
+# ------------------------------------------------------------------------------------
+# lockstep over ROS == offline simulator
+# ------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("example", "law", "composed"),
+    [("example1", "sccdc", False), ("example2", "sccdc", False), ("example2", "pi", True)],
+)
+def test_lockstep_over_ros_reproduces_the_offline_simulation(
+    example: str, law: str, composed: bool, tmp_path: Path
+) -> None:
+    config = str(EXAMPLES / f"{example}.yaml")
+    duration = 0.05
+    bag = tmp_path / "bag"
+    info = runner.run_stack(config, law, duration, 1e-4, bag, [], composed, quiet=True)
+    cfg = cfgmod.load(config, [f"duration_s={duration}"])
+    offline = simulate(build_stack(cfg, law))
+    rec = bags.load_run(bag)
+    assert rec.x.shape == offline.x.shape == (info["steps"] + 1, cfg.n)
+    np.testing.assert_allclose(rec.x, offline.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rec.u, offline.u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rec.q, offline.q, rtol=0, atol=1e-9)
+    worst = float(np.max(np.abs(rec.x - offline.x)))
+    print(f"{example}/{law} composed={composed}: max |x_ros - x_offline| = {worst:.3g}")
+    audit = json.loads((bag / "recording.json").read_text())
+    assert audit["recorded_equals_published"] is True
+    for topic in ("/plant/state", "/eso/estimate", "/controller/command", "/controller/status"):
+        entry = audit["topics"][topic]
+        assert entry["recorded"] == entry["published"] == info["steps"] + 1
+
+
+def test_run_command_prints_the_metrics_of_simulate(tmp_path: Path) -> None:
+    from sccdc_controller import cli
+
+    config = str(EXAMPLES / "example1.yaml")
+    assert cli.main(["run", config, "--duration", "0.03", "--out", str(tmp_path), "--quiet",
+                     "--json", str(tmp_path / "ros.json")]) == 0
+    assert cli.main(["simulate", config, "--controller", "sccdc", "--duration", "0.03",
+                     "--json", str(tmp_path / "off.json")]) == 0
+    ros = json.loads((tmp_path / "ros.json").read_text())
+    off = json.loads((tmp_path / "off.json").read_text())
+    for doc in (ros, off):
+        doc.pop("wall_s")
+    assert ros == off
+    for name in ("tracking.png", "states.png", "z.png", "input.png"):
+        assert (tmp_path / name).stat().st_size > 0
+
+
+# ------------------------------------------------------------------------------------
+# replay regressions on the golden bags
+# ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("bag_name", ["example1_sccdc", "example2_fnrcdc"])
+def test_fresh_eso_node_reproduces_recorded_estimates(
+    bag_name: str, tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    from sccdc_controller.nodes.common import make_executor
+    from sccdc_controller.nodes.eso_node import EsoNode
+
+    bag = GOLDEN / bag_name
+    config, sets, run = _golden_config(bag, tmp_path)
+    ros_context(config, [*_sets_as_params(sets), f"duration_s:={run['duration_s']!r}"])
+    eso = EsoNode()
+    probe = rclpy.create_node("probe")
+    got: dict[int, EsoEstimate] = {}
+    probe.create_subscription(EsoEstimate, "eso/estimate", lambda m: got.setdefault(m.state_seq, m),
+                              STACK_QOS)
+    state_pub = probe.create_publisher(PlantState, "plant/state", STACK_QOS)
+    cmd_pub = probe.create_publisher(ControlCommand, "controller/command", STACK_QOS)
+    ex = make_executor("single")
+    ex.add_node(eso)
+    ex.add_node(probe)
+    _spin_until(ex, lambda: state_pub.get_subscription_count() >= 1
+                and eso.count_publishers("plant/state") >= 1)
+    recorded = {m.state_seq: m for m in _recorded(bag, "/eso/estimate")}
+    commands = {m.state_seq: m for m in _recorded(bag, "/controller/command")}
+    for state in _recorded(bag, "/plant/state"):
+        if state.seq - 1 in commands:
+            cmd = ControlCommand(state_seq=commands[state.seq - 1].state_seq, u=commands[state.seq - 1].u)
+            cmd_pub.publish(cmd)
+        state_pub.publish(_to_rclpy(state, PlantState))
+        _spin_until(ex, lambda s=state.seq: s in got)
+    assert sorted(got) == sorted(recorded)
+    worst = max(float(np.max(np.abs(np.array(got[s].q) - np.array(recorded[s].q)))) for s in recorded)
+    print(f"{bag_name}: {len(got)} estimates replayed, max |q - q_recorded| = {worst:.3g}")
+    assert worst <= 1e-12
+    eso.destroy_node()
+    probe.destroy_node()
+
+
+@pytest.mark.parametrize("bag_name", ["example1_sccdc", "example2_fnrcdc"])
+def test_fresh_controller_node_reproduces_recorded_commands(
+    bag_name: str, tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    bag = GOLDEN / bag_name
+    config, sets, run = _golden_config(bag, tmp_path)
+    ros_context(config, [*_sets_as_params(sets), f"controller.law:={run['controller']}"])
+    harness = _ControllerHarness()
+    recorded = {m.state_seq: m.u for m in _recorded(bag, "/controller/command")}
+    estimates = {m.state_seq: m for m in _recorded(bag, "/eso/estimate")}
+    for state in _recorded(bag, "/plant/state"):
+        harness.step(_to_rclpy(state, PlantState), _to_rclpy(estimates[state.seq], EsoEstimate))
+    worst = max(abs(harness.commands[s] - recorded[s]) for s in recorded)
+    print(f"{bag_name}: {len(recorded)} commands replayed, max |u - u_recorded| = {worst:.3g}")
+    assert worst <= 1e-9 * max(1.0, *(abs(u) for u in recorded.values()))
+    harness.close()
+
+
+def _to_rclpy(msg: Any, cls: Any) -> Any:
+    """A rosbags-decoded message as the rclpy message class (same fields)."""
+    out = cls()
+    for field in cls.get_fields_and_field_types():
+        value = getattr(msg, field)
+        if field == "header":
+            out.header.stamp.sec = value.stamp.sec
+            out.header.stamp.nanosec = value.stamp.nanosec
+            out.header.frame_id = value.frame_id
+        elif isinstance(value, np.ndarray):
+            setattr(out, field, value.tolist())
+        else:
+            setattr(out, field, value)
+    return out
+
+
+class _ControllerHarness:
+    """A ControllerNode in this process, fed sample by sample, with a parameter client."""
+
+    def __init__(self) -> None:
+        from sccdc_controller.nodes.common import make_executor
+        from sccdc_controller.nodes.controller_node import ControllerNode
+
+        self.node = ControllerNode()
+        self.probe = rclpy.create_node("probe")
+        self.commands: dict[int, float] = {}
+        self.probe.create_subscription(ControlCommand, "controller/command",
+                                       lambda m: self.commands.setdefault(m.state_seq, m.u), STACK_QOS)
+        self.state_pub = self.probe.create_publisher(PlantState, "plant/state", STACK_QOS)
+        self.est_pub = self.probe.create_publisher(EsoEstimate, "eso/estimate", STACK_QOS)
+        self.client = self.probe.create_client(SetParameters, "controller/set_parameters")
+        self.ex = make_executor("single")
+        self.ex.add_node(self.node)
+        self.ex.add_node(self.probe)
+        _spin_until(self.ex, lambda: self.state_pub.get_subscription_count() >= 1
+                    and self.est_pub.get_subscription_count() >= 1 and self.client.service_is_ready())
+
+    def step(self, state: PlantState, est: EsoEstimate) -> float:
+        self.state_pub.publish(state)
+        self.est_pub.publish(est)
+        _spin_until(self.ex, lambda: state.seq in self.commands)
+        return self.commands[state.seq]
+
+    def set(self, name: str, value: Any) -> tuple[bool, str]:
+        pv = ParameterValue()
+        if isinstance(value, list):
+            pv.type, pv.double_array_value = ParameterType.PARAMETER_DOUBLE_ARRAY, value
+        elif isinstance(value, int) and not isinstance(value, bool):
+            pv.type, pv.integer_value = ParameterType.PARAMETER_INTEGER, value
+        elif isinstance(value, float):
+            pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, value
+        else:
+            pv.type, pv.string_value = ParameterType.PARAMETER_STRING, value
+        future = self.client.call_async(SetParameters.Request(parameters=[ParameterMsg(name=name, value=pv)]))
+        _spin_until(self.ex, future.done)
+        result = future.result().results[0]
+        return bool(result.successful), str(result.reason)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.probe.destroy_node()
+
+
+def test_gain_change_through_the_parameter_service_takes_effect_and_infeasible_one_is_refused(
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    bag = GOLDEN / "example1_sccdc"
+    config, sets, _ = _golden_config(bag, tmp_path)
+    ros_context(config, ["controller.law:=sccdc"])
+    h = _ControllerHarness()
+    states = _recorded(bag, "/plant/state")
+    estimates = {m.state_seq: m for m in _recorded(bag, "/eso/estimate")}
+    for s in states[:100]:
+        h.step(_to_rclpy(s, PlantState), _to_rclpy(estimates[s.seq], EsoEstimate))
+
+    ok, reason = h.set("sccdc.k", [120.0, 60.0])
+    assert ok, reason
+    nxt = states[100]
+    u_new = h.step(_to_rclpy(nxt, PlantState), _to_rclpy(estimates[nxt.seq], EsoEstimate))
+    cfg = cfgmod.load(config, [*sets, "sccdc.k=[120.0, 60.0]"])
+    ctrl = build_stack(cfg, "sccdc").controller
+    expected = ctrl.compute(nxt.seq * cfg.dt_s, tuple(nxt.x), tuple(estimates[nxt.seq].q))[0]
+    assert u_new == pytest.approx(expected, rel=1e-12)
+
+    # |z2| is about 3 at this sample: a barrier L2 = 1 would already be crossed
+    ok, reason = h.set("sccdc.L", [0.5, 1.0])
+    assert not ok and "infeasible" in reason and "z2" in reason
+    ok, reason = h.set("sccdc.k", [float("nan"), 60.0])
+    assert not ok and "sccdc.k[0]" in reason
+    ok, reason = h.set("sccdc.k", [1.0])
+    assert not ok and "expected the plant order" in reason
+    ok, reason = h.set("plant.order", 3)
+    assert not ok
+    ok, reason = h.set("dt_s", 5.0)
+    assert not ok
+    ok, reason = h.set("controller.law", "flc")
+    assert not ok and "cannot change" in reason
+    # the refused changes left the gains as they were
+    after = states[101]
+    u_after = h.step(_to_rclpy(after, PlantState), _to_rclpy(estimates[after.seq], EsoEstimate))
+    expected = ctrl.compute(after.seq * cfg.dt_s, tuple(after.x), tuple(estimates[after.seq].q))[0]
+    assert u_after == pytest.approx(expected, rel=1e-12)
+    h.close()
+
+
+# ------------------------------------------------------------------------------------
+# bags
+# ------------------------------------------------------------------------------------
+def test_bag_info_reports_topics_counts_and_types() -> None:
+    for name, storage in (("example1_sccdc", "mcap"), ("example2_fnrcdc", "db3")):
+        doc = bags.info(GOLDEN / name)
+        assert doc["storage"] == [storage]
+        assert doc["topics"]["/plant/state"] == {"type": "sccdc_msgs/msg/PlantState", "count": 201}
+        assert doc["topics"]["/controller/command"]["count"] == 201
+        assert doc["duration_s"] == pytest.approx(0.02)
+
+
+def test_bag_embeds_definitions_so_it_decodes_without_our_build() -> None:
+    from rosbags.highlevel import AnyReader
+
+    split = GOLDEN / "example1_sccdc" / "000"
+    with AnyReader([split]) as reader:  # no typestore given: only the embedded definitions
+        conn = next(c for c in reader.connections if c.topic == "/plant/state")
+        _, _, raw = next(reader.messages(connections=[conn]))
+        msg = reader.deserialize(raw, conn.msgtype)
+        assert msg.seq == 0 and list(msg.x) == [0.4, 20.0]
+
+
+def test_missing_or_truncated_bag_files_give_a_clear_error_naming_the_file(tmp_path: Path) -> None:
+    with pytest.raises(bags.BagError, match="no such bag"):
+        bags.info(tmp_path / "nope")
+    for name, suffix in (("example1_sccdc", ".mcap"), ("example2_fnrcdc", ".db3")):
+        bag = tmp_path / name
+        shutil.copytree(GOLDEN / name, bag)
+        data = next((bag / "000").glob(f"*{suffix}"))
+        data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
+        with pytest.raises(bags.BagError) as err:
+            list(bags.messages(bag))
+        assert "000" in str(err.value)
+        data.unlink()
+        with pytest.raises(bags.BagError) as err:
+            list(bags.messages(bag))
+        assert "000" in str(err.value)
+        (bag / "000" / "metadata.yaml").unlink()
+        with pytest.raises(bags.BagError, match="no rosbag2 split"):
+            bags.info(bag)
+
+
+def test_replay_republishes_the_bag_on_its_topics(ros_context: Callable[[Path, list[str]], None]) -> None:
+    ros_context(EXAMPLES / "example1.yaml", [])
+    probe = rclpy.create_node("probe")
+    got: list[int] = []
+    probe.create_subscription(PlantState, "plant/state", lambda m: got.append(m.seq), STACK_QOS)
+    from sccdc_controller.nodes.common import make_executor
+
+    ex = make_executor("single")
+    ex.add_node(probe)
+    proc = subprocess.Popen([sys.executable, "-m", "sccdc_controller.cli", "replay",
+                             str(GOLDEN / "example1_sccdc"), "--topics", "/plant/state", "--rate", "0"])
+    try:
+        _spin_until(ex, lambda: len(got) >= 201 or (proc.poll() is not None and len(got) >= 201), 30)
+    finally:
+        proc.wait(timeout=30)
+    assert got == list(range(201))
+    probe.destroy_node()
+
+
+def test_recorder_refuses_to_overwrite_and_security_request_is_refused(tmp_path: Path) -> None:
+    import os
+
+    env = dict(os.environ, ROS_SECURITY_ENABLE="true")
+    cmd = [sys.executable, "-m", "sccdc_controller.cli", "run", str(EXAMPLES / "example1.yaml"),
+           "--duration", "0.01"]
+    proc = subprocess.run([*cmd, "--out", str(tmp_path)], env=env, capture_output=True, text=True,
+                          timeout=60, check=False)
+    assert proc.returncode == 1
+    assert "no DDS security" in proc.stderr and "refusing to run unsecured" in proc.stderr
+    existing = tmp_path / "bag"
+    existing.mkdir()
+    proc = subprocess.run([*cmd, "--bag", str(existing)], capture_output=True, text=True, timeout=60,
+                          check=False)
+    assert proc.returncode == 2 and "never overwrites" in proc.stderr
+
+
+def test_deserialized_state_round_trips_through_rclpy() -> None:
+    raw = next(r for t, _, _, r in bags.raw_messages(GOLDEN / "example1_sccdc", ("/plant/state",)))
+    msg = deserialize_message(raw, PlantState)
+    assert msg.seq == 0 and math.isclose(msg.x[1], 20.0)
