@@ -34,7 +34,10 @@ def plot_run(res: SimResult, k_c: tuple[float, ...], barriers: tuple[float, ...]
     half = t >= t[-1] / 2 if len(t) else t
     if np.any(half):
         lim = float(np.max(np.abs((res.x[:, 0] - res.x1d)[half])))
-        axes[1].set_title(f"max |e| in the second half: {lim:.3g}", fontsize=9)
+        axes[1].set_title(f"max |e| in the second half: {lim:.3g} (symlog: linear below it)", fontsize=9)
+        if lim > 0:
+            # the start-up transient is 100x the steady error; symlog shows both
+            axes[1].set_yscale("symlog", linthresh=lim)
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.suptitle(title)
@@ -47,8 +50,9 @@ def plot_run(res: SimResult, k_c: tuple[float, ...], barriers: tuple[float, ...]
     for i in range(n):
         ax = axes[i, 0]
         ax.plot(t, res.x[:, i], label=f"x{i + 1}")
-        ax.axhspan(k_c[i], max(k_c[i] * 1.15, float(np.max(res.x[:, i])) if len(t) else k_c[i]),
-                   color="red", alpha=0.12)
+        top = max(k_c[i] * 1.15, float(np.max(np.abs(res.x[:, i]))) if len(t) else k_c[i])
+        ax.axhspan(k_c[i], top, color="red", alpha=0.12)
+        ax.axhspan(-top, -k_c[i], color="red", alpha=0.12)
         ax.axhline(k_c[i], color="red", lw=1, label=f"constraint ±k_c{i + 1} = {k_c[i]:g}")
         ax.axhline(-k_c[i], color="red", lw=1)
         ax.set_ylabel(f"x{i + 1}")

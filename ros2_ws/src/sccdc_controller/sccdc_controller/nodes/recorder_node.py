@@ -73,6 +73,8 @@ class RecorderNode(Node):
         self.finished = False
         self.draining = False
         self.last_t_s = 0.0
+        self.wall_first: float | None = None
+        self.wall_last = 0.0
         self.last_report = time.monotonic()
         self.started_wall = time.monotonic()
         self.path.mkdir(parents=True)
@@ -120,6 +122,9 @@ class RecorderNode(Node):
         self.counts[topic] += 1
         if topic == "/plant/state":
             self.last_t_s = stamp_ns / 1e9
+            self.wall_last = time.monotonic()
+            if self.wall_first is None:
+                self.wall_first = self.wall_last
             now = time.monotonic()
             if now - self.last_report > 0.5:
                 self.last_report = now
@@ -157,7 +162,9 @@ class RecorderNode(Node):
             topics[topic] = entry
         return {"recorded_equals_published": ok, "topics": topics, "splits": self.split_index + 1,
                 "failure": self.failure or None, "storage": self.cfg["bag.storage"],
-                "wall_s": time.monotonic() - self.started_wall}
+                "wall_s": time.monotonic() - self.started_wall,
+                # first to last plant sample seen: the loop's own time, start-up excluded
+                "loop_wall_s": (self.wall_last - self.wall_first) if self.wall_first is not None else 0.0}
 
     def close(self) -> None:
         if self.writer is not None:

@@ -1,0 +1,94 @@
+"""ROS lockstep loop speed against a raw ring of the same messages (not a test).
+
+Run: ``bin/sccdc-bench-ros``. For each executor, in one run: the raw three-hop ring
+(``bench/ring.py``) in three processes and in one, and the stack (``sccdc run`` on
+Example 1, 3 node processes + recorder, and ``--composed``). The stack's rate is its
+recorder's first-to-last-sample wall time (start-up excluded). Prints a table and writes
+``docs/bench-ros.json``. Medians of ``--repeats`` runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RING = ROOT / "bench" / "ring.py"
+
+
+def ring(processes: int, cycles: int, executor: str) -> float:
+    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("BENCH_DOMAIN", "91"))
+    if processes == 1:
+        out = subprocess.run([sys.executable, str(RING), "all", str(cycles), executor], env=env,
+                             capture_output=True, text=True, timeout=300, check=True).stdout
+        return float(out.split("RING ")[1])
+    others = [subprocess.Popen([sys.executable, str(RING), r, str(cycles), executor], env=env)
+              for r in ("b", "c")]
+    try:
+        out = subprocess.run([sys.executable, str(RING), "a", str(cycles), executor], env=env,
+                             capture_output=True, text=True, timeout=300, check=True).stdout
+    finally:
+        for p in others:
+            p.terminate()
+            p.wait()
+    return float(out.split("RING ")[1])
+
+
+def stack(composed: bool, duration_s: float, executor: str) -> float:
+    env = dict(os.environ, SCCDC_EXECUTOR=executor, ROS_DOMAIN_ID=os.environ.get("BENCH_DOMAIN", "91"))
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / "bag"
+        cmd = [sys.executable, "-m", "sccdc_controller.cli", "run", str(ROOT / "config" / "example1.yaml"),
+               "--duration", str(duration_s), "--bag", str(bag), "--out", tmp, "--quiet"]
+        if composed:
+            cmd.append("--composed")
+        subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=True)
+        audit = json.loads((bag / "recording.json").read_text())
+        samples = audit["topics"]["/plant/state"]["recorded"]
+        return (samples - 1) / audit["loop_wall_s"]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cycles", type=int, default=5000)
+    ap.add_argument("--json", default=str(ROOT / "docs" / "bench-ros.json"))
+    args = ap.parse_args()
+    duration = args.cycles * 1e-4
+    doc: dict[str, object] = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+                              "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} CPUs",
+                              "cycles": args.cycles, "results": {}}
+    results: dict[str, dict[str, float]] = {}
+    for executor in ("events", "single"):
+        row = {}
+        cases = (("ring_3proc", ring, (3, args.cycles, executor)),
+                 ("stack_3proc", stack, (False, duration, executor)),
+                 ("ring_1proc", ring, (1, args.cycles, executor)),
+                 ("stack_composed", stack, (True, duration, executor)))
+        for label, fn, fargs in cases:
+            runs = [fn(*fargs) for _ in range(args.repeats)]  # type: ignore[operator]
+            row[label] = statistics.median(runs)
+            row[label + "_spread"] = max(runs) - min(runs)
+            print(f"{executor:>6} {label:<15} {row[label]:9.0f} cycles/s  (runs: "
+                  + ", ".join(f"{r:.0f}" for r in runs) + ")", flush=True)
+        row["stack_3proc_over_ring"] = row["stack_3proc"] / row["ring_3proc"]
+        row["composed_over_3proc"] = row["stack_composed"] / row["stack_3proc"]
+        row["composed_over_ring_1proc"] = row["stack_composed"] / row["ring_1proc"]
+        results[executor] = row
+    doc["results"] = results
+    print(json.dumps(results, indent=2))
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.json).write_text(json.dumps(doc, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
