@@ -13,6 +13,7 @@ import sys
 import time
 
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from sccdc_controller.nodes.common import STACK_QOS, make_executor
@@ -79,8 +80,8 @@ def main() -> int:
     try:
         while rclpy.ok() and not (res and res["done"]):
             ex.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        pass
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass  # b and c are stopped by the benchmark once a is done
     if res:
         print(f"RING {res['rate']:.1f}", flush=True)
     rclpy.try_shutdown()

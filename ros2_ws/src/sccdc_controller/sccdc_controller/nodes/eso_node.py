@@ -52,6 +52,10 @@ class EsoNode(Node):
         self.pending = cfg
         return None
 
+    def close(self) -> None:
+        """Report the input gate's counters when the node stops."""
+        self.get_logger().info(f"observer stopped at sample {self.last_seq}: {self.counters}")
+
     def on_command(self, msg: ControlCommand) -> None:
         self.commands[msg.state_seq] = msg.u
         if len(self.commands) > 64:
