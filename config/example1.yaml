@@ -9,9 +9,15 @@
     duration_s: 10.0
     plant:
       order: 2
+      constants:
+        a: 0.1                  # coefficient of x1^2 and x1 x2 in eq. (28)
+        c: 0.2                  # coefficient of x1 in eq. (28)
+        A1: 30.0                # amplitude of d1
+        A2: 50.0                # amplitude of d2
+        w_d: 3.141592653589793  # disturbance frequency [rad/s] (pi)
       mu: ["1", "1 + x1**2"]
-      G: ["0.1*x1**2", "0.1*x1*x2 - 0.2*x1"]
-      delta: ["30*sin(pi*t)", "50*sin(pi*t)"]
+      G: ["a*x1**2", "a*x1*x2 - c*x1"]
+      delta: ["A1*sin(w_d*t)", "A2*sin(w_d*t)"]
       x0: [0.4, 20.0]
       k_c: [1.0, 40.0]
       substeps: 1
@@ -33,7 +39,7 @@
     # Tuned: L1 = k_c1 - rho0 (eq. 8); b scaled down so the BLF damping b_i omega_i^2 does not
     # drive |alpha1(0)| past what x2 may reach.
     sccdc:
-      k: [100.0, 50.0]
+      k: [75.0, 50.0]
       b: [2.5e-7, 2.5e-4]
       L: [0.5, 70.0]
     fnrcdc:
@@ -42,3 +48,16 @@
       k: [200.0, 300.0]
     rfc:
       k: [200.0, 300.0]
+    # Monte Carlo robustness study (sccdc sweep): what the true plant may differ by
+    sweep:
+      duration_s: 4.0
+      constants:
+        A1: [15.0, 30.0]
+        A2: [25.0, 50.0]
+        w_d: [1.5707963, 3.1415927]
+        a: [0.08, 0.12]
+        c: [0.16, 0.24]
+      x0_lo: [0.3, 15.0]
+      x0_hi: [0.42, 22.0]
+      xe0_lo: [-2.0, -2.0]
+      xe0_hi: [2.0, 2.0]

@@ -19,9 +19,11 @@
         K_u: 2.0     # electrical gain [-]
         K_R: 1.0     # back-emf coefficient [V s / rad]
         b: 0.1       # viscous friction [N m s / rad]
+        f0: 0.15     # amplitude of the unmodelled torque f_d [N m]
+        w_f: 1.0     # its frequency [rad/s]
       mu: ["1", "K_i/m", "K_u/L"]
       G: ["0", "-(b/m)*x2", "-(R/L)*x3 - (K_R/L)*x2"]
-      delta: ["0", "-0.15*sin(t)/m", "0"]
+      delta: ["0", "-f0*sin(w_f*t)/m", "0"]
       x0: [0.4, 0.0, 0.0]
       k_c: [1.0, 10.0, 10.0]
       substeps: 1
@@ -53,3 +55,17 @@
     pi:
       kp: 9.526
       ki: 41.65
+    report:
+      first_figure: 8   # the paper numbers Example 2's figures 8-15
+    sweep:
+      duration_s: 4.0
+      constants:
+        m: [0.008, 0.012]
+        b: [0.08, 0.12]
+        K_i: [1.6, 1.9]
+        f0: [0.075, 0.15]
+        w_f: [0.5, 2.0]
+      x0_lo: [0.3, -0.5, -0.5]
+      x0_hi: [0.45, 0.5, 0.5]
+      xe0_lo: [0.0, -1.0, -1.0]
+      xe0_hi: [0.0, 1.0, 1.0]

@@ -193,8 +193,55 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .study import compare
+
+    laws = [law.strip() for law in args.controllers.split(",") if law.strip()]
+    bad = [law for law in laws if law not in cfgmod.LAWS]
+    if bad:
+        raise ConfigError(f"--controllers: unknown {bad}; expected a comma list of {', '.join(cfgmod.LAWS)}")
+    out = Path(args.out or f"out/compare-{Path(args.config).stem}")
+    outcomes = compare(args.config, laws, args.sets, out, ros=args.ros)
+    print((out / "summary.md").read_text(encoding="utf-8"))
+    print(f"summary.md, summary.json and fig*.png written to {out}/")
+    return 0 if all(o.result is not None or o.refused for o in outcomes) else 1
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from .study import report
+
+    out = Path(args.out)
+    report(args.bag, out)
+    print((out / "summary.md").read_text(encoding="utf-8"))
+    print(f"metrics.json, summary.md and fig*.png written to {out}/")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import default_workers, sweep
+
+    workers = args.workers or default_workers()
+    cfg = cfgmod.load(args.config, args.sets)
+    law = args.controller or str(cfg["controller.law"])
+    out = Path(args.out or f"out/sweep-{Path(args.config).stem}-{law}")
+    doc = sweep(args.config, list(args.sets), law, args.runs, args.seed, workers, out)
+    pct = ", ".join(f"p{k} = {v:.4g}" for k, v in doc["min_margin_percentiles"].items())
+    print(f"sccdc sweep {args.config} --controller {law} --runs {args.runs} --seed {args.seed}: "
+          f"{doc['wall_s']:.1f} s on {workers} workers")
+    print(f"  ran {doc['ran']}, refused as infeasible {doc['refused']}, errors {doc['errors']}")
+    print(f"  runs with constraint violations: {doc['runs_with_violations']}; barrier crossings: "
+          f"{doc['barrier_crossings']}")
+    print(f"  smallest margin (k_ci - |x_i|)/k_ci per run: {pct}")
+    if doc["worst"] is not None:
+        w = doc["worst"]
+        print(f"  worst case: seed {w['seed']}, margin {w['min_margin']:.4g} on x{w['worst_state']}; "
+              f"rerun with `{doc['rerun_worst']}`")
+    print(f"sweep.json and sweep_margins.png written to {out}/")
+    return 0 if doc["runs_with_violations"] == 0 else 1
+
+
 def cmd_params(args: argparse.Namespace) -> int:
-    for p in (*cfgmod.SCHEMA, cfgmod.CONSTANT_PARAM):
+    for p in (*cfgmod.SCHEMA, cfgmod.CONSTANT_PARAM, cfgmod.SWEEP_CONSTANT_PARAM):
         length = "" if p.length is None else f"[{p.length}]"
         ro = ", read-only" if p.read_only else ""
         default = "" if p.default is None else f", default {p.default}"
@@ -237,6 +284,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--topics", nargs="+", help="only these topics")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor; 0 = as fast as possible")
     p.set_defaults(func=cmd_replay)
+    p = sub.add_parser("compare", help="every controller on one scenario: summary and the paper's figures")
+    _add_common(p)
+    p.add_argument("--controllers", default=",".join(cfgmod.LAWS), help="comma list (default: all)")
+    p.add_argument("--ros", action="store_true", help="run each through the ROS stack, a bag per controller")
+    p.add_argument("--out", help="directory (default: out/compare-<config>)")
+    p.set_defaults(func=cmd_compare)
+    p = sub.add_parser("report", help="metrics and figures of a recorded run")
+    p.add_argument("bag")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_report)
+    p = sub.add_parser("sweep", help="Monte Carlo robustness study over the sweep.* ranges")
+    _add_common(p)
+    p.add_argument("--controller", choices=cfgmod.LAWS, help="default: controller.law of the config")
+    p.add_argument("--runs", type=int, required=True)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--workers", type=int, help="processes (default: every CPU of this machine)")
+    p.add_argument("--out", help="directory (default: out/sweep-<config>-<law>)")
+    p.set_defaults(func=cmd_sweep)
     p = sub.add_parser("params", help="list every parameter with its range")
     p.set_defaults(func=cmd_params)
     return parser

@@ -130,6 +130,18 @@ SCHEMA: tuple[Param, ...] = (
     _p("bag.expect_samples", "integer",
        "recorder: stop once this many plant samples (and what answers them) are recorded; 0: run until "
        "stopped", 0, 10**12, default=0, required=False),
+    _p("report.first_figure", "integer", "number of the first figure of compare/report (the paper's "
+       "numbering: 1 for Example 1, 8 for Example 2)", 1, 999, default=1, required=False),
+    _p("sweep.duration_s", "double", "sweep: length of each run [s] (default: duration_s)", 1e-6, 1e6,
+       required=False),
+    _p("sweep.x0_lo", "double_array", "sweep: lower corner of the box initial states are drawn from",
+       -1e9, 1e9, length="n", required=False),
+    _p("sweep.x0_hi", "double_array", "sweep: upper corner of the box initial states are drawn from",
+       -1e9, 1e9, length="n", required=False),
+    _p("sweep.xe0_lo", "double_array", "sweep: lower bound of the initial disturbance-estimate error",
+       -1e9, 1e9, length="n", required=False),
+    _p("sweep.xe0_hi", "double_array", "sweep: upper bound of the initial disturbance-estimate error",
+       -1e9, 1e9, length="n", required=False),
     _p("diagnostics.period_s", "double", "controller: sim-time period of /diagnostics [s]", 1e-4, 1e3,
        default=0.1, required=False),
     _p("diagnostics.warn_margin", "double",
@@ -142,6 +154,12 @@ CONSTANT_PARAM = Param(
     "plant.constants.<name>", "double", "named plant constant usable in plant expressions",
     -1e12, 1e12, read_only=True,
 )
+SWEEP_CONSTANT_PREFIX = "sweep.constants."
+SWEEP_CONSTANT_PARAM = Param(
+    "sweep.constants.<name>", "double_array",
+    "sweep: [lo, hi] the true plant's constant <name> is drawn from (the controller keeps the nominal)",
+    -1e12, 1e12, length=2, required=False,
+)
 _BY_NAME = {p.name: p for p in SCHEMA}
 _IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _RESERVED = {"t", "pi", "e", "u"}
@@ -153,6 +171,8 @@ def declaration(name: str) -> Param:
         return _BY_NAME[name]
     if name.startswith(CONSTANT_PREFIX):
         return CONSTANT_PARAM
+    if name.startswith(SWEEP_CONSTANT_PREFIX):
+        return SWEEP_CONSTANT_PARAM
     close = difflib.get_close_matches(name, list(_BY_NAME), n=3)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
     raise ConfigError(f"unknown parameter {name!r}{hint}")
@@ -300,8 +320,15 @@ def validate(raw: Mapping[str, Any], source: str = "<config>") -> dict[str, Any]
                     f"{name}: constant names must be identifiers other than t, u, pi, e and x1..xn"
                 )
             out[name] = check_value(CONSTANT_PARAM, name, value, n)
+        elif name.startswith(SWEEP_CONSTANT_PREFIX):
+            out[name] = check_value(SWEEP_CONSTANT_PARAM, name, value, n)
     out.setdefault("eso.xhat0", out["plant.x0"])
     out.setdefault("eso.xe0", (0.0,) * n)
+    out.setdefault("sweep.duration_s", out["duration_s"])
+    out.setdefault("sweep.x0_lo", out["plant.x0"])
+    out.setdefault("sweep.x0_hi", out["plant.x0"])
+    out.setdefault("sweep.xe0_lo", (0.0,) * n)
+    out.setdefault("sweep.xe0_hi", (0.0,) * n)
     return out
 
 

@@ -64,6 +64,8 @@ class Report:
 def static_checks(stack: Stack, report: Report) -> None:
     """Checks that need no run: Hurwitz, Assumption 2, condition (2), observer sampling."""
     cfg = stack.cfg
+    if stack.law == "pi" and float(cfg["pi.kp"]) == 0.0 and float(cfg["pi.ki"]) == 0.0:
+        report.add("error", "gains", "pi.kp and pi.ki are both 0: this example configures no PI controller")
     for msg in stack.bank.hurwitz_findings(cfg):
         report.add("error", "Hurwitz", msg)
     if not any(f.condition == "Hurwitz" for f in report.findings) and stack.bank.channels:

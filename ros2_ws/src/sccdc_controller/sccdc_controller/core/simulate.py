@@ -80,6 +80,8 @@ class Stack:
     controller: Controller
     constants: State
     law: str
+    #: the true plant's constants when they differ from the model's (parameter mismatch)
+    plant_constants: State | None = None
 
     @property
     def x0(self) -> State:
@@ -94,7 +96,8 @@ class Stack:
 
     @property
     def plant_runtime(self) -> PlantRuntime:
-        return PlantRuntime(self.cfg, self.plant, self.funcs, self.constants)
+        truth = self.constants if self.plant_constants is None else self.plant_constants
+        return PlantRuntime(self.cfg, self.plant, self.funcs, truth)
 
 
 def build_stack(cfg: Config, law: str | None = None, use_cache: bool = True) -> Stack:
@@ -146,7 +149,7 @@ def simulate(stack: Stack, duration_s: float | None = None,
     ctrl = stack.controller
     ctrl.reset()
     compute, advance = ctrl.compute, ctrl.advance
-    eso_step, plant_step = stack.eso_step, stack.plant_runtime.step
+    eso_step, plant_step = stack.eso_step, stack.plant_runtime.step  # plant: true constants
     c = stack.constants
     x, q = stack.x0, stack.q0
     rows: list[tuple[float, ...]] = []
@@ -211,8 +214,9 @@ def _assemble(stack: Stack, rows: list[tuple[float, ...]], crossed: BarrierCross
         z = take(n)
         alpha = take(n - 1)
         du = take(1)[:, 0]
-    c = stack.constants
-    x1d = np.broadcast_to(np.asarray(stack.funcs.x1d_vec((t,), c)[0], dtype=float), t.shape).copy()
+    c = stack.plant_runtime.constants  # the true disturbances are the true plant's
+    x1d = np.broadcast_to(np.asarray(stack.funcs.x1d_vec((t,), stack.constants)[0], dtype=float),
+                          t.shape).copy()
     delta = np.column_stack([
         np.broadcast_to(np.asarray(d, dtype=float), t.shape)
         for d in stack.funcs.delta_vec((t,), tuple(x.T), c)

@@ -96,7 +96,7 @@ def declare_config(node: Node) -> cfgmod.Config:
             continue
         cfgmod.declaration(name)  # unknown names fail here, with a suggestion
     names = [p.name for p in cfgmod.SCHEMA] + sorted(
-        n for n in overrides if n.startswith(cfgmod.CONSTANT_PREFIX)
+        n for n in overrides if n.startswith((cfgmod.CONSTANT_PREFIX, cfgmod.SWEEP_CONSTANT_PREFIX))
     )
     for name in names:
         decl = cfgmod.declaration(name)
