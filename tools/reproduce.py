@@ -50,7 +50,10 @@ def fmt(v: float | None) -> str:
 
 def steady(row: dict[str, Any]) -> str:
     if row.get("refused"):
-        return "cannot run: " + row["refused"].replace("|", "\\|")[:400]
+        # the first clause of each finding: the condition and its numbers, not the advice
+        parts = [p.split(";")[0].strip() for p in row["refused"].removeprefix("refused as infeasible: ").split("; ")
+                 if ":" in p]
+        return "cannot run: " + "; ".join(parts).replace("|", "\\|")
     viol = sum(s["violations"] for s in row["states"])
     text = fmt(row["tracking"]["max_abs_steady"])
     return text + (f" ({viol} samples violate)" if viol else "")
@@ -72,6 +75,7 @@ def main() -> int:
     sweeps: dict[str, dict[str, Any]] = {}
     claims: dict[str, dict[str, Any]] = {}
     tables: dict[str, list[str]] = {}
+    printed_steady: dict[str, dict[str, float | None]] = {}
     for example in ("example1", "example2"):
         config = f"config/{example}.yaml"
         cfg = cfgmod.load(ROOT / config)
@@ -98,6 +102,8 @@ def main() -> int:
             table.append(f"| {law.upper()} | {PAPER[example].get(law, '-')} | {steady(printed_rows[law])} | "
                          f"{steady(rows[law])} | {steady(ros_rows[law]) if law in ros_rows else 'not run'} |")
         tables[example] = table
+        printed_steady[example] = {law: (None if r.get("refused") else r["tracking"]["max_abs_steady"])
+                                   for law, r in printed_rows.items()}
 
         # claim evidence: unmatched initial observer state (x_hat(0) = 0, as the paper's Figs. 2-3 show)
         zero = [f"eso.xhat0={[0.0] * cfg.n}"]
@@ -239,10 +245,10 @@ def main() -> int:
         "SCCDC numbers therefore compare with a different controller tuning.",
         "- Example 1 observer bandwidth omega = (2000, 1000) instead of (200, 300): with the "
         "printed bandwidths the observer error l1 A w / (l2 omega1) = 0.94 caps the steady "
-        "tracking error near 1e-2 at the gain x2's constraint allows (see paper-notes.md); "
-        "FNRCDC with the printed gains measures "
-        f"{fmt(claims['example1']['rows']['fnrcdc']['tracking']['max_abs_steady'])} shipped vs "
-        "the printed-gains column above.",
+        "tracking error near 1e-2 at the gain x2's constraint allows (see paper-notes.md). "
+        "FNRCDC, whose gains are otherwise the printed ones, shows the effect: "
+        f"{fmt(printed_steady['example1']['fnrcdc'])} with omega = (200, 300), "
+        f"{fmt(claims['example1']['rows']['fnrcdc']['tracking']['max_abs_steady'])} with ours.",
         "- Our FNRCDC is more accurate than our SCCDC on Example 1: it may use k1 = 200, while "
         "SCCDC's alpha1(0) = -k1 z1(0) + ... must stay within what x2 can reach (k1 = 75 shipped).",
         "- Our FLC on Example 2 is 2.5x the paper's error: the unmatched d1 also drives z3 "

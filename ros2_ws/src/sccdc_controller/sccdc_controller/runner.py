@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from .core import config as cfgmod
+
 EXECUTABLES = {
     "recorder": ("sccdc_controller", "recorder_node"),
     "eso": ("sccdc_controller", "eso_node"),
@@ -116,11 +118,25 @@ class Stack:
         return {p.name: int(p.popen.returncode) for p in self.procs}
 
 
+def _ros_value(name: str, value: Any) -> str:
+    """``-p`` text of a ``--set`` value, typed as the schema declares it.
+
+    ROS reads ``[0, 0]`` as an integer array, which a double-array parameter refuses;
+    ``--set`` accepts it, so numbers are written as floats where the schema wants doubles.
+    """
+    kind = cfgmod.declaration(name).kind
+    if kind == "double" and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return repr(float(value))
+    if kind == "double_array" and isinstance(value, list):
+        return "[" + ", ".join(repr(float(v)) for v in value) + "]"
+    return str(value)
+
+
 def ros_args(config: str, sets: list[str], extra: dict[str, Any]) -> list[str]:
     args = ["--ros-args", "--params-file", config]
     for text in sets:
-        name, value = text.split("=", 1)
-        args += ["-p", f"{name}:={value}"]
+        name, value = cfgmod.parse_override(text)
+        args += ["-p", f"{name}:={_ros_value(name, value)}"]
     for name, value in extra.items():
         args += ["-p", f"{name}:={value}"]
     return args

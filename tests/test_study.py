@@ -1,0 +1,101 @@
+"""compare, report and sweep: their figures agree with the individual runs they summarise."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import EXAMPLES, ROOT
+
+from sccdc_controller import cli
+from sccdc_controller.core import config as cfgmod
+from sccdc_controller.core.simulate import build_stack, simulate
+from sccdc_controller.study import compare
+from sccdc_controller.sweep import draw, sweep
+
+
+def test_compare_metrics_match_the_individual_simulate_runs(tmp_path: Path) -> None:
+    config = str(EXAMPLES / "example2.yaml")
+    sets = ["duration_s=0.6"]
+    compare(config, ["sccdc", "fnrcdc", "pi"], sets, tmp_path)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    for row in summary["controllers"]:
+        out = tmp_path / f"{row['controller']}.json"
+        assert cli.main(["simulate", config, "--controller", row["controller"], "--set", sets[0],
+                         "--json", str(out)]) == 0
+        m = json.loads(out.read_text())
+        assert row["tracking"]["max_abs_steady"] == m["tracking_error"]["max_abs_steady"]
+        assert row["tracking"]["rms_steady"] == m["tracking_error"]["rms_steady"]
+        assert row["u_max_abs"] == m["u_max_abs"]
+        for s_row, s_m in zip(row["states"], m["states"], strict=True):
+            assert s_row["violations"] == s_m["violations"]
+            assert s_row["max_ratio"] == pytest.approx(s_m["max_abs"] / s_m["bound"], rel=1e-15)
+    # the paper's Figs. 8-15 for Example 2: tracking, 3 states, 2 observed disturbances, z, states
+    figs = sorted(p.name for p in tmp_path.glob("fig*.png"))
+    assert [f[:5] for f in figs] == [f"fig{k:02d}" for k in range(8, 16)]
+
+
+def test_compare_refuses_the_printed_sccdc_gains_with_the_reason(tmp_path: Path) -> None:
+    compare(str(EXAMPLES / "example1.yaml"), ["sccdc"],
+            ["sccdc.b=[3,0.1]", "sccdc.L=[0.5,50]", "eso.omega=[200,300]", "duration_s=0.1"], tmp_path)
+    row = json.loads((tmp_path / "summary.json").read_text())["controllers"][0]
+    assert row["refused"].startswith("refused as infeasible: condition (2)")
+    assert "refused as infeasible" in (tmp_path / "summary.md").read_text()
+
+
+def test_report_on_a_golden_bag_gives_the_offline_metrics_and_figures(tmp_path: Path) -> None:
+    pytest.importorskip("rclpy", reason="needs the workspace environment (bin/test)")
+    bag = ROOT / "tests" / "data" / "example1_sccdc"
+    assert cli.main(["report", str(bag), "--out", str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    run = json.loads((bag / "run.json").read_text())
+    cfg_file = tmp_path / "cfg.yaml"
+    cfg_file.write_text(run["config_text"])
+    cfg = cfgmod.load(cfg_file, [f"duration_s={run['duration_s']!r}"])
+    res = simulate(build_stack(cfg, "sccdc"))
+    e = res.x[:, 0] - res.x1d
+    steady = res.t >= cfg.duration_s / 2 - 1e-12
+    assert m["tracking_error"]["max_abs_steady"] == pytest.approx(float(np.max(np.abs(e[steady]))), abs=1e-12)
+    assert m["u_max_abs"] == pytest.approx(float(np.max(np.abs(res.u))), rel=1e-12)
+    assert len(list(tmp_path.glob("fig*.png"))) == 7
+
+
+def test_sweep_draws_are_reproducible_by_seed_and_mismatch_only_the_plant(tmp_path: Path) -> None:
+    config = str(EXAMPLES / "example1.yaml")
+    sets = ["sweep.duration_s=0.3"]
+    doc = sweep(config, sets, "sccdc", 3, 7, 1, tmp_path)
+    rows = json.loads((tmp_path / "sweep.json").read_text())["rows"]
+    again = sweep(config, sets, "sccdc", 1, 8, 1, None)
+    assert again["worst"]["min_margin"] == rows[1]["min_margin"]
+    assert doc["runs"] == 3 and doc["ran"] + doc["refused"] == 3
+    cfg = cfgmod.load(config, sets)
+    d = draw(cfg, 8)
+    lo_hi = {k: tuple(v) for k, v in cfg.params.items() if k.startswith("sweep.constants.")}
+    for name, value in d.constants.items():
+        rng = lo_hi.get(f"sweep.constants.{name}")
+        if rng is not None:
+            assert min(rng) <= value <= max(rng)
+        else:
+            assert value == cfg.constants[name]
+
+
+def test_sweep_refuses_initial_states_outside_the_feasible_set(tmp_path: Path) -> None:
+    # x1(0) = 0.55 puts |z1(0)| = 0.55 beyond L1 = 0.5: condition (2) fails, the run is refused
+    doc = sweep(str(EXAMPLES / "example1.yaml"),
+                ["sweep.x0_lo=[0.55,20]", "sweep.x0_hi=[0.56,20]", "sweep.duration_s=0.1"], "sccdc", 2, 1, 1, None)
+    assert doc["refused"] == 2 and doc["ran"] == 0 and doc["runs_with_violations"] == 0
+
+
+def test_plant_parameter_mismatch_changes_the_plant_not_the_controller() -> None:
+    cfg = cfgmod.load(EXAMPLES / "example1.yaml", ["duration_s=0.2"])
+    nominal = simulate(build_stack(cfg, "sccdc"))
+    stack = build_stack(cfg, "sccdc")
+    params = stack.controller.params
+    stack.plant_constants = tuple(2.0 * cfg.constants[c] if c == "A1" else cfg.constants[c]
+                                  for c in stack.plant.constant_names)
+    mismatched = simulate(stack)
+    assert stack.controller.params == params
+    assert np.max(np.abs(mismatched.delta[:, 0] - 2.0 * nominal.delta[:, 0])) < 1e-9
+    assert np.max(np.abs(mismatched.x - nominal.x)) > 1e-6
