@@ -398,3 +398,69 @@ def test_deserialized_state_round_trips_through_rclpy() -> None:
     raw = next(r for t, _, _, r in bags.raw_messages(GOLDEN / "example1_sccdc", ("/plant/state",)))
     msg = deserialize_message(raw, PlantState)
     assert msg.seq == 0 and math.isclose(msg.x[1], 20.0)
+
+
+# ------------------------------------------------------------------------------------
+# hostile input (issue 5, test 1)
+# ------------------------------------------------------------------------------------
+def _hostile_classes(good: list[float]) -> dict[str, Callable[[int, int], tuple[int, int, list[float]]]]:
+    """``class -> f(i, last_seq) -> (seq, stamp offset ns, values)``, one defect each."""
+    return {
+        "nan": lambda i, s: (s + 1 + i, 1, [math.nan, *good[1:]]),
+        "+inf": lambda i, s: (s + 1 + i, 1, [math.inf, *good[1:]]),
+        "-inf": lambda i, s: (s + 1 + i, 1, [*good[:-1], -math.inf]),
+        "1e308": lambda i, s: (s + 1 + i, 1, [1e+308, *good[1:]]),
+        "short": lambda i, s: (s + 1 + i, 1, good[:-1]),
+        "long": lambda i, s: (s + 1 + i, 1, [*good, 0.0]),
+        "empty": lambda i, s: (s + 1 + i, 1, []),
+        "reordered": lambda i, s: (s - 1 - (i % max(1, s)), 1, good),
+        "repeated_changed": lambda i, s: (s, 0, [v + 1.0 + i for v in good]),
+        "stamp_backwards": lambda i, s: (s + 1, -1 - i, good),
+    }
+
+
+def test_hostile_messages_are_rejected_counted_and_never_reach_the_command(
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    bag = GOLDEN / "example1_sccdc"
+    config, _sets, _ = _golden_config(bag, tmp_path)
+    ros_context(config, ["controller.law:=sccdc"])
+    h = _ControllerHarness()
+    states = _recorded(bag, "/plant/state")
+    estimates = {m.state_seq: m for m in _recorded(bag, "/eso/estimate")}
+    outputs: list[float] = []
+    h.probe.create_subscription(ControlCommand, "controller/command", lambda m: outputs.append(m.u), STACK_QOS)
+    for s in states[:6]:
+        h.step(_to_rclpy(s, PlantState), _to_rclpy(estimates[s.seq], EsoEstimate))
+    last = states[5]
+    per_class = 1000
+    sent = {"state": 0, "estimate": 0}
+    for stream in ("state", "estimate"):
+        base = _to_rclpy(last, PlantState) if stream == "state" else _to_rclpy(estimates[last.seq], EsoEstimate)
+        good = list(base.x if stream == "state" else base.q)
+        for _cls, make in _hostile_classes(good).items():
+            for i in range(per_class):
+                seq, dstamp, values = make(i, last.seq)
+                msg = _to_rclpy(last, PlantState) if stream == "state" else _to_rclpy(estimates[last.seq], EsoEstimate)
+                ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec + dstamp * 100_000
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
+                if stream == "state":
+                    msg.seq, msg.x = seq, values
+                    h.state_pub.publish(msg)
+                else:
+                    msg.state_seq, msg.q = seq, values
+                    h.est_pub.publish(msg)
+                sent[stream] += 1
+            gate = h.node.state_gate if stream == "state" else h.node.est_gate
+            _spin_until(h.ex, lambda g=gate, st=stream: g.counters.rejected_total >= sent[st], 60)
+        gate = h.node.state_gate if stream == "state" else h.node.est_gate
+        print(f"hostile {stream} messages: sent {sent[stream]}, rejected {gate.counters.rejected_total}: "
+              f"{gate.counters.rejected}")
+        assert gate.counters.rejected_total == sent[stream]
+    # the loop goes on with the next valid sample; nothing non-finite was ever commanded
+    nxt = states[6]
+    u = h.step(_to_rclpy(nxt, PlantState), _to_rclpy(estimates[nxt.seq], EsoEstimate))
+    assert math.isfinite(u)
+    assert outputs and all(math.isfinite(v) for v in outputs)
+    print(f"commands published: {len(outputs)}, non-finite: 0, controller crashed: no")
+    h.close()

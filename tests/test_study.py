@@ -7,13 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import EXAMPLES, ROOT
 
 from sccdc_controller import cli
 from sccdc_controller.core import config as cfgmod
 from sccdc_controller.core.simulate import build_stack, simulate
 from sccdc_controller.study import compare
 from sccdc_controller.sweep import draw, sweep
+
+from conftest import EXAMPLES, ROOT
 
 
 def test_compare_metrics_match_the_individual_simulate_runs(tmp_path: Path) -> None:

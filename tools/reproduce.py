@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -71,6 +72,9 @@ def main() -> int:
 
     started = time.time()
     docs = ROOT / "docs"
+    scratch = ROOT / "out" / "reproduce"
+    if scratch.exists():
+        shutil.rmtree(scratch)  # bags of an earlier run: the recorder never overwrites
     lines: list[str] = []
     sweeps: dict[str, dict[str, Any]] = {}
     claims: dict[str, dict[str, Any]] = {}
@@ -86,13 +90,13 @@ def main() -> int:
         printed_rows = {}
         for law in laws:
             print(f"== {example}: {law} with the printed gains", file=sys.stderr)
-            outs = compare(config, [law], PRINTED[example][law], Path("out/reproduce") / example / f"printed-{law}",
+            outs = compare(config, [law], PRINTED[example][law], scratch / example / f"printed-{law}",
                            with_figures=False)
             printed_rows[law] = summary_row(outs[0], cfgmod.load(ROOT / config, PRINTED[example][law]))
         ros_rows: dict[str, Any] = {}
         if not args.no_ros:
             print(f"== {example}: ROS loop (composed), shipped gains", file=sys.stderr)
-            ros = compare(config, laws, [], Path("out/reproduce") / example / "ros", ros=True, composed=True,
+            ros = compare(config, laws, [], scratch / example / "ros", ros=True, composed=True,
                           with_figures=False)
             ros_rows = {o.law: summary_row(o, cfg) for o in ros}
         table = ["| controller | paper | printed gains (offline) | shipped gains (offline) "
@@ -110,7 +114,7 @@ def main() -> int:
         unmatched = {}
         for law, extra in (("sccdc", []), ("fnrcdc", []), ("fnrcdc", PRINTED[example]["fnrcdc"])):
             key = f"{law}{' (printed gains)' if extra else ''}"
-            outs = compare(config, [law], [*zero, *extra], Path("out/reproduce") / example / f"xhat0-{law}",
+            outs = compare(config, [law], [*zero, *extra], scratch / example / f"xhat0-{law}",
                            with_figures=False)
             unmatched[key] = summary_row(outs[0], cfgmod.load(ROOT / config, [*zero, *extra]))
         sc = next(o for o in shipped if o.law == "sccdc")

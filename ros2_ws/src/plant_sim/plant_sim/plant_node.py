@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from sccdc_controller.core.gate import InputGate, Verdict
 from sccdc_controller.core.simulate import build_plant_runtime
 from sccdc_controller.nodes import common
 from sccdc_msgs.msg import ControlCommand, PlantState
@@ -35,17 +37,20 @@ class PlantSimNode(Node):
         self.k = 0
         self.x = self.rt.x0
         self.u_applied = 0.0
-        self.rejected = 0
+        self.cmd_gate = InputGate("controller/command", {"u": (1,)}, float(self.cfg["gate.max_abs"]))
+        self.diag_every = max(1, round(float(self.cfg["diagnostics.period_s"]) / self.dt_s))
         self.started = False
         self.done = False
         self.last_progress_wall = time.monotonic()
         self.state_pub = self.create_publisher(PlantState, common.TOPIC_STATE, common.STACK_QOS)
         self.clock_pub = self.create_publisher(Clock, common.TOPIC_CLOCK, common.STACK_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.STACK_QOS)
         self.mode = str(self.cfg["timing.mode"])
         if self.mode == "lockstep":
             self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command, common.STACK_QOS)
             # state: ESO and controller; clock: nobody but the recorder
-            self.gate = common.PeerGate(self, self.cfg, [(self.state_pub, 2, 1), (self.clock_pub, 0, 1)])
+            self.gate = common.PeerGate(self, self.cfg, [(self.state_pub, 2, 1), (self.clock_pub, 0, 1),
+                                                         (self.diag_pub, 0, 1)])
             self.retry_s = float(self.cfg["lockstep.retry_s"])
             self.timer = self.create_timer(0.01, self.on_lockstep_timer)
         else:
@@ -68,6 +73,10 @@ class PlantSimNode(Node):
         msg.delta = list(self.rt.delta(t, self.x))
         msg.u_applied = self.u_applied
         self.state_pub.publish(msg)
+        if self.k % self.diag_every == 0:
+            level, text = common.gate_level(self.cmd_gate)
+            values = {**{f"command_{k}": v for k, v in self.cmd_gate.counters.as_dict().items()}, "sample": self.k}
+            self.diag_pub.publish(common.diagnostic("plant_sim", level, text, values, st))
 
     # -- lockstep -----------------------------------------------------------------------
     def on_lockstep_timer(self) -> None:
@@ -84,13 +93,13 @@ class PlantSimNode(Node):
             self.publish_sample()
 
     def on_command(self, msg: ControlCommand) -> None:
-        if msg.state_seq != self.k or self.done or not self.started:
+        verdict = self.cmd_gate.check(msg.seq, common.stamp_ns(msg), {"u": (msg.u,)})
+        if verdict is Verdict.REJECT:
+            self.get_logger().error(f"rejected {self.cmd_gate.last_reason}", throttle_duration_sec=1.0)
+            return
+        if verdict is Verdict.REPEAT or msg.state_seq != self.k or self.done or not self.started:
             return  # an answer to a repeated sample, already applied
         u = msg.u
-        if not common.all_finite((u,)):
-            self.rejected += 1
-            self.get_logger().error(f"rejected non-finite command u = {u!r} for sample {self.k}")
-            return
         if self.k >= self.last_k:
             self.done = True
             self.get_logger().info(f"run complete: {self.k} steps, t = {self.k * self.dt_s:g} s")
@@ -103,10 +112,8 @@ class PlantSimNode(Node):
 
     # -- real time ----------------------------------------------------------------------
     def on_command_rt(self, msg: ControlCommand) -> None:
-        if common.all_finite((msg.u,)):
+        if self.cmd_gate.check(msg.seq, common.stamp_ns(msg), {"u": (msg.u,)}) is Verdict.NEW:
             self.u_latest = msg.u
-        else:
-            self.rejected += 1
 
     def on_realtime_tick(self) -> None:
         if self.done:

@@ -142,6 +142,8 @@ SCHEMA: tuple[Param, ...] = (
        -1e9, 1e9, length="n", required=False),
     _p("sweep.xe0_hi", "double_array", "sweep: upper bound of the initial disturbance-estimate error",
        -1e9, 1e9, length="n", required=False),
+    _p("gate.max_abs", "double", "input gate: largest magnitude accepted in any incoming value", 1.0, 1e300,
+       default=1e9, required=False),
     _p("diagnostics.period_s", "double", "controller: sim-time period of /diagnostics [s]", 1e-4, 1e3,
        default=0.1, required=False),
     _p("diagnostics.warn_margin", "double",

@@ -182,6 +182,32 @@ class PeerGate:
         return self.ready
 
 
+def diagnostic(name: str, level: bytes, message: str, values: dict[str, Any], stamp_msg: Time) -> Any:
+    """A one-status ``DiagnosticArray`` (name ``sccdc/<node>``, values as text)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    status = DiagnosticStatus(level=level, name=f"sccdc/{name}", message=message, hardware_id="sccdc")
+    status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp_msg
+    arr.status = [status]
+    return arr
+
+
+def gate_level(*gates: Any) -> tuple[bytes, str]:
+    """WARN with the last reason when any gate rejected something, else OK."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    bad = [g for g in gates if g.counters.rejected_total]
+    if bad:
+        return DiagnosticStatus.WARN, "rejected input: " + bad[-1].last_reason
+    return DiagnosticStatus.OK, "inputs valid"
+
+
+def stamp_ns(msg: Any) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
 def stamp(t_s: float) -> Time:
     """``builtin_interfaces/Time`` of a sim time in seconds (nanosecond rounding)."""
     ns = round(t_s * 1e9)

@@ -14,6 +14,7 @@ A barrier crossing means the law is undefined: no command is sent, the status sa
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -22,6 +23,7 @@ from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantS
 
 from ..core.config import Config
 from ..core.errors import BarrierCrossedError
+from ..core.gate import InputGate, Verdict
 from ..core.laws import BacksteppingController, PiController
 from ..core.simulate import build_stack
 from . import common
@@ -52,7 +54,9 @@ class ControllerNode(Node):
         self.cached: ControlCommand | None = None
         self.pending_params: tuple[float, ...] | None = None
         self.pending_pi: tuple[float, float] | None = None
-        self.counters = {"rejected": 0, "repeats": 0}
+        max_abs = float(self.cfg["gate.max_abs"])
+        self.state_gate = InputGate("plant/state", {"x": (self.n,), "delta": (self.n, 0), "u": (1,)}, max_abs)
+        self.est_gate = InputGate("eso/estimate", {"q": (self.nq,), "xe_hat": (self.n,)}, max_abs)
         self.failed: str | None = None
         self.worst_level = DiagnosticStatus.OK
         self.diag_every = max(1, round(float(self.cfg["diagnostics.period_s"]) / self.dt_s))
@@ -93,17 +97,24 @@ class ControllerNode(Node):
 
     # -- loop ------------------------------------------------------------------------------
     def on_state(self, msg: PlantState) -> None:
-        if len(msg.x) != self.n or not common.all_finite(msg.x):
-            self.counters["rejected"] += 1
-            return
-        self.state = msg
-        self.try_step()
+        verdict = self.state_gate.check(msg.seq, common.stamp_ns(msg),
+                                        {"x": tuple(msg.x), "delta": tuple(msg.delta), "u": (msg.u_applied,)})
+        self._take(verdict, msg, self.state_gate, "state")
 
     def on_estimate(self, msg: EsoEstimate) -> None:
-        if len(msg.q) != self.nq or not common.all_finite(msg.q):
-            self.counters["rejected"] += 1
+        verdict = self.est_gate.check(msg.state_seq, common.stamp_ns(msg),
+                                      {"q": tuple(msg.q), "xe_hat": tuple(msg.xe_hat)})
+        self._take(verdict, msg, self.est_gate, "estimate")
+
+    def _take(self, verdict: Verdict, msg: Any, gate: InputGate, slot: str) -> None:
+        if verdict is Verdict.REJECT:
+            self.get_logger().error(f"rejected {gate.last_reason}", throttle_duration_sec=1.0)
             return
-        self.estimate = msg
+        if verdict is Verdict.REPEAT:
+            if self.cached is not None and self.cached.state_seq == gate.last_seq:
+                self.cmd_pub.publish(self.cached)  # a retransmitted sample: same answer
+            return
+        setattr(self, slot, msg)
         self.try_step()
 
     def try_step(self) -> None:
@@ -112,9 +123,6 @@ class ControllerNode(Node):
             return
         seq = st.seq
         if self.last_seq is not None and seq <= self.last_seq:
-            if seq == self.last_seq and self.cached is not None:
-                self.counters["repeats"] += 1
-                self.cmd_pub.publish(self.cached)
             return
         if self.failed is not None or not self.gate.check():
             return
@@ -187,7 +195,11 @@ class ControllerNode(Node):
         status = DiagnosticStatus(level=level, name="sccdc/controller", message=text, hardware_id="sccdc")
         status.values = [KeyValue(key=f"margin_x{i + 1}", value=f"{m:.6g}") for i, m in enumerate(margins)]
         status.values += [KeyValue(key="law", value=self.law), KeyValue(key="sample", value=str(st.seq))]
-        status.values += [KeyValue(key=k, value=str(v)) for k, v in self.counters.items()]
+        for prefix, gate in (("state", self.state_gate), ("estimate", self.est_gate)):
+            status.values += [KeyValue(key=f"{prefix}_{k}", value=str(v)) for k, v in gate.counters.as_dict().items()]
+        if level == DiagnosticStatus.OK and (self.state_gate.counters.rejected_total
+                                             or self.est_gate.counters.rejected_total):
+            status.level, status.message = common.gate_level(self.state_gate, self.est_gate)
         arr = DiagnosticArray()
         arr.header.stamp = st.header.stamp
         arr.status = [status]

@@ -4,18 +4,22 @@ On sample ``k`` it steps ``q_{k-1} -> q_k`` with ``(x_{k-1}, x_k, u_{k-1})``, ex
 call the offline simulator makes, and publishes ``q_k``. The applied input comes with the
 sample (``PlantState.u_applied``), so the estimate cannot race the command topic; the
 command stream is still watched, and a command the plant did not apply is reported.
-A repeated sample is answered from the cache; a sample that skips numbers is stepped once
-and counted (real-time mode can lose samples; lockstep cannot).
+Every input passes the core's :class:`~sccdc_controller.core.gate.InputGate` first; a
+repeated sample is answered from the cache; a sample that skips numbers is stepped once
+and counted (real-time mode can lose samples; lockstep cannot). Counters go to
+``/diagnostics``.
 """
 
 from __future__ import annotations
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
 from sccdc_msgs.msg import ControlCommand, EsoEstimate, PlantState
 
 from ..core.config import Config
 from ..core.eso import xe_hat_vector
+from ..core.gate import InputGate, Verdict
 from ..core.simulate import build_observer_runtime, build_plant_runtime
 from . import common
 
@@ -35,12 +39,18 @@ class EsoNode(Node):
         self.x_prev: tuple[float, ...] = ()
         self.q = self.rt.q0
         self.cached: EsoEstimate | None = None
-        self.counters = {"rejected": 0, "gaps": 0, "repeats": 0, "command_mismatch": 0}
+        self.counters = {"command_mismatch": 0}
+        max_abs = float(self.cfg["gate.max_abs"])
+        self.state_gate = InputGate("plant/state", {"x": (self.n,), "delta": (self.n, 0), "u": (1,)}, max_abs)
+        self.cmd_gate = InputGate("controller/command", {"u": (1,)}, max_abs)
+        self.diag_every = max(1, round(float(self.cfg["diagnostics.period_s"]) / self.cfg.dt_s))
         self.commands: dict[int, float] = {}
         self.pub = self.create_publisher(EsoEstimate, common.TOPIC_ESTIMATE, common.STACK_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.STACK_QOS)
         self.create_subscription(PlantState, common.TOPIC_STATE, self.on_state, common.STACK_QOS)
         self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command, common.STACK_QOS)
-        self.gate = common.PeerGate(self, self.cfg, [(self.pub, 1, 1)])  # controller (+ recorder)
+        # estimate: controller (+ recorder); diagnostics: the recorder
+        self.gate = common.PeerGate(self, self.cfg, [(self.pub, 1, 1), (self.diag_pub, 0, 1)])
         self.pending: Config | None = None
         common.on_parameter_change(self, self.accept)
         self.get_logger().info(f"observers {list(self.rt.bank.state_names)}")
@@ -54,37 +64,37 @@ class EsoNode(Node):
 
     def close(self) -> None:
         """Report the input gate's counters when the node stops."""
-        self.get_logger().info(f"observer stopped at sample {self.last_seq}: {self.counters}")
+        self.get_logger().info(f"observer stopped at sample {self.last_seq}: state gate "
+                               f"{self.state_gate.counters.as_dict()}, command gate "
+                               f"{self.cmd_gate.counters.as_dict()}, {self.counters}")
 
     def on_command(self, msg: ControlCommand) -> None:
+        if self.cmd_gate.check(msg.seq, common.stamp_ns(msg), {"u": (msg.u,)}) is not Verdict.NEW:
+            return
         self.commands[msg.state_seq] = msg.u
         if len(self.commands) > 64:
             self.commands.pop(min(self.commands))
 
     def on_state(self, msg: PlantState) -> None:
-        x = tuple(msg.x)
-        if len(x) != self.n or not common.all_finite(x) or not common.all_finite((msg.u_applied,)):
-            self.counters["rejected"] += 1
-            self.get_logger().error(f"rejected state sample {msg.seq}: x = {list(msg.x)}")
-            return
-        seq = msg.seq
         if not self.gate.check():
             return  # not matched yet: the plant re-sends the sample
-        if self.last_seq is not None and seq == self.last_seq and self.cached is not None:
-            self.counters["repeats"] += 1
-            self.pub.publish(self.cached)
+        x = tuple(msg.x)
+        verdict = self.state_gate.check(msg.seq, common.stamp_ns(msg),
+                                        {"x": x, "delta": tuple(msg.delta), "u": (msg.u_applied,)})
+        if verdict is Verdict.REJECT:
+            self.get_logger().error(f"rejected {self.state_gate.last_reason}", throttle_duration_sec=1.0)
             return
-        if self.last_seq is not None and seq < self.last_seq:
-            self.counters["rejected"] += 1
+        if verdict is Verdict.REPEAT:
+            if self.cached is not None:
+                self.pub.publish(self.cached)
             return
+        seq = msg.seq
         if self.pending is not None:
             self.cfg, self.pending = self.pending, None
             self.rt = build_observer_runtime(self.cfg, self.plant.plant)
         if self.last_seq is None or seq == 0:
             self.q = self.rt.q0 if seq == 0 else self.q
         else:
-            if seq != self.last_seq + 1:
-                self.counters["gaps"] += 1
             sent = self.commands.get(seq - 1)
             if sent is not None and sent != msg.u_applied:
                 self.counters["command_mismatch"] += 1
@@ -100,6 +110,12 @@ class EsoNode(Node):
         out.xe_hat = xe_hat_vector(self.rt.bank, self.q)
         self.cached = out
         self.pub.publish(out)
+        if seq % self.diag_every == 0:
+            level, text = common.gate_level(self.state_gate, self.cmd_gate)
+            values = {**{f"state_{k}": v for k, v in self.state_gate.counters.as_dict().items()},
+                      **{f"command_{k}": v for k, v in self.cmd_gate.counters.as_dict().items()},
+                      **self.counters, "sample": seq}
+            self.diag_pub.publish(common.diagnostic("eso", level, text, values, msg.header.stamp))
 
 
 def main(args: list[str] | None = None) -> int:
