@@ -11,6 +11,9 @@ case $_sccdc_u in *u*) set -u;; esac
 export LD_LIBRARY_PATH="$_sccdc_root/.venv/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 # keep the stack on this host and off other people's domains unless told otherwise
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+# no ROS_DOMAIN_ID chosen: `sccdc run` then gives every run a domain of its own (it prints
+# which), so two runs on one host never see each other's topics
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then export SCCDC_DOMAIN_PER_RUN=1; fi
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
 export MPLBACKEND="${MPLBACKEND:-Agg}"
 unset _sccdc_u

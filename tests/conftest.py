@@ -14,6 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_SECURITY_ENABLE", None)
+os.environ.pop("SCCDC_DOMAIN_PER_RUN", None)
 sys.path.insert(0, str(ROOT / "ros2_ws" / "src" / "sccdc_controller"))
 
 from sccdc_controller.core import config as cfgmod  # noqa: E402

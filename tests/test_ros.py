@@ -464,3 +464,159 @@ def test_hostile_messages_are_rejected_counted_and_never_reach_the_command(
     assert outputs and all(math.isfinite(v) for v in outputs)
     print(f"commands published: {len(outputs)}, non-finite: 0, controller crashed: no")
     h.close()
+
+
+# ------------------------------------------------------------------------------------
+# parameter abuse (issue 5, test 2) and corrupt bags (issue 5, test 3)
+# ------------------------------------------------------------------------------------
+def _abuse_values(decl: cfgmod.Param, current: Any) -> list[tuple[str, Any]]:
+    """``(label, value)`` attempts that must all be refused for this declaration."""
+    out: list[tuple[str, Any]] = []
+    if decl.read_only:
+        return [("read-only change", current)]
+    if decl.kind in ("double", "double_array"):
+        scalar = decl.kind == "double"
+        vals = []
+        if math.isfinite(decl.lo):
+            vals.append(("below", decl.lo - 1.0 if not decl.lo_open else decl.lo))
+        if math.isfinite(decl.hi):
+            vals.append(("above", decl.hi * 10.0 + 1.0))
+        vals += [("nan", math.nan), ("inf", math.inf), ("-inf", -math.inf)]
+        for label, v in vals:
+            out.append((label, v if scalar else [v, *list(current[1:])]))
+        out.append(("wrong type", "fast"))
+    elif decl.kind == "integer":
+        if math.isfinite(decl.lo):
+            out.append(("below", int(decl.lo) - 1))
+        if math.isfinite(decl.hi):
+            out.append(("above", int(decl.hi) + 1))
+        out.append(("wrong type", 2.5))
+    elif decl.kind in ("string", "string_array"):
+        if decl.choices:
+            out.append(("not a choice", "nonsense" if decl.kind == "string" else ["nonsense"] * len(current)))
+        out.append(("wrong type", 3.0))
+    elif decl.kind == "bool":
+        out.append(("wrong type", "yes"))
+    return out
+
+
+def test_every_parameter_refuses_abuse_at_runtime_and_from_yaml(
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    config = EXAMPLES / "example2.yaml"
+    ros_context(config, ["controller.law:=sccdc"])
+    h = _ControllerHarness()
+    before = {n: p.value for n, p in h.node._parameters.items()}
+    attempted = refused = 0
+    for decl in cfgmod.SCHEMA:
+        if before.get(decl.name) is None or decl.name == "controller.law":
+            continue  # unset optional parameters; the law is refused by its own check below
+        for label, value in _abuse_values(decl, before[decl.name]):
+            if isinstance(value, list) and any(isinstance(v, str) for v in value):
+                ok, _ = h.set(decl.name, value[0])
+            elif isinstance(value, list):
+                ok, _ = h.set(decl.name, [float(v) for v in value])
+            else:
+                ok, _ = h.set(decl.name, value)
+            attempted += 1
+            refused += not ok
+            assert not ok, (decl.name, label, value)
+    after = {n: p.value for n, p in h.node._parameters.items()}
+    assert all(np.array_equal(np.asarray(before[n]), np.asarray(after[n])) for n in before)
+    print(f"runtime parameter abuse: attempted {attempted}, refused {refused}, state unchanged")
+    h.close()
+    # the YAML path: the same validation every node runs at start-up
+    base = cfgmod.read_params_file(config)
+    attempted = refused = 0
+    for decl in cfgmod.SCHEMA:
+        current = cfgmod.load(config).params.get(decl.name)
+        if current is None:
+            continue
+        for label, value in _abuse_values(decl, current):
+            if label == "read-only change":
+                continue  # read-only means "not at runtime"; a file may set it
+            raw = dict(base, **{decl.name: value})
+            attempted += 1
+            try:
+                cfgmod.validate(raw)
+            except cfgmod.ConfigError as exc:
+                refused += 1
+                assert decl.name in str(exc)
+    assert refused == attempted
+    print(f"YAML parameter abuse: attempted {attempted}, refused {refused}")
+
+
+@pytest.mark.parametrize("name", ["example1_sccdc", "example2_fnrcdc"])
+def test_corrupt_bags_give_a_clear_error_naming_the_file_and_never_crash(name: str, tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    split_src = GOLDEN / name / "000"
+    data_name = next(p.name for p in split_src.iterdir() if p.suffix in (".mcap", ".db3"))
+    size = (split_src / data_name).stat().st_size
+    cases: list[tuple[str, Callable[[Path], None]]] = []
+    for frac in (0.01, 0.1, 0.25, 0.5, 0.75, 0.99):
+        cases.append((f"truncated at {frac:.0%}",
+                      lambda d, f=frac: (d / data_name).write_bytes((d / data_name).read_bytes()[: int(size * f)])))
+    for k in range(6):
+        def flip(d: Path, k: int = k) -> None:
+            b = bytearray((d / data_name).read_bytes())
+            for pos in rng.integers(0, len(b), 8 * (k + 1)):
+                b[int(pos)] ^= 0xFF
+            (d / data_name).write_bytes(bytes(b))
+        cases.append((f"{8 * (k + 1)} flipped bytes", flip))
+    cases.append(("metadata missing", lambda d: (d / "metadata.yaml").unlink()))
+    cases.append(("metadata garbled", lambda d: (d / "metadata.yaml").write_bytes(rng.bytes(300))))
+    cases.append(("metadata truncated",
+                  lambda d: (d / "metadata.yaml").write_text((d / "metadata.yaml").read_text()[:120])))
+    cases.append(("data file missing", lambda d: (d / data_name).unlink()))
+    errors = uncaught = 0
+    for label, damage in cases:
+        bag = tmp_path / label.replace(" ", "_").replace("%", "pc")
+        shutil.copytree(GOLDEN / name, bag)
+        damage(bag / "000")
+        try:
+            bags.load_run(bag)
+        except bags.BagError as exc:
+            errors += 1
+            assert str(bag) in str(exc), (label, str(exc))
+        except Exception as exc:
+            uncaught += 1
+            print(f"{name}: {label}: uncaught {type(exc).__name__}: {exc}")
+    print(f"{name}: {len(cases)} corrupt bags, {errors} clear errors, {uncaught} uncaught exceptions, "
+          f"{len(cases) - errors - uncaught} still readable (flips inside payload values)")
+    assert uncaught == 0
+
+
+def test_forged_publisher_on_the_state_topic_is_detected_and_not_acted_on(
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    bag = GOLDEN / "example1_sccdc"
+    config, _, _ = _golden_config(bag, tmp_path)
+    ros_context(config, ["controller.law:=sccdc"])
+    h = _ControllerHarness()
+    diags: list[Any] = []
+    h.probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(m.status), STACK_QOS)
+    states = _recorded(bag, "/plant/state")
+    estimates = {m.state_seq: m for m in _recorded(bag, "/eso/estimate")}
+    h.step(_to_rclpy(states[0], PlantState), _to_rclpy(estimates[0], EsoEstimate))
+    forger = rclpy.create_node("forger")
+    forged_pub = forger.create_publisher(PlantState, "plant/state", STACK_QOS)
+    h.ex.add_node(forger)
+    _spin_until(h.ex, lambda: h.node.state_sub.get_publisher_count() == 2)
+    detect_start = time.monotonic()
+    forged = _to_rclpy(states[1], PlantState)
+    forged.x = [0.0, -39.0]
+    forged_pub.publish(forged)
+    h.est_pub.publish(_to_rclpy(estimates[1], EsoEstimate))
+    _spin_until(h.ex, lambda: any(d.level == DiagnosticStatus.ERROR and "forged" in d.message for d in diags))
+    latency = time.monotonic() - detect_start
+    assert 1 not in h.commands  # nothing was computed from either stream
+    print(f"forged publisher: detected and reported in {latency * 1e3:.1f} ms, commands withheld: "
+          f"{h.node.withheld}, commands sent for the forged sample: 0")
+    h.ex.remove_node(forger)
+    forger.destroy_node()
+    _spin_until(h.ex, lambda: h.node.state_sub.get_publisher_count() == 1)
+    u = h.step(_to_rclpy(states[1], PlantState), _to_rclpy(estimates[1], EsoEstimate))
+    assert math.isfinite(u)
+    h.close()

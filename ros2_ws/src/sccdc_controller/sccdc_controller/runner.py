@@ -153,6 +153,12 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     common_extra: dict[str, Any] = {"controller.law": law, "duration_s": repr(duration_s),
                                     "lockstep.recorder": "true"}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    if os.environ.get("SCCDC_DOMAIN_PER_RUN") == "1":
+        # a domain of this run's own: a second run on this host (or a test) cannot cross-talk
+        env["ROS_DOMAIN_ID"] = str(10 + os.getpid() % 80)
+    if not quiet:
+        print(f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, discovery "
+              f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')}", file=sys.stderr)
     stack = Stack(quiet=quiet)
     start = time.monotonic()
     interactive = sys.stderr.isatty()

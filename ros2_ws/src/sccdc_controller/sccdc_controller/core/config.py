@@ -144,6 +144,9 @@ SCHEMA: tuple[Param, ...] = (
        -1e9, 1e9, length="n", required=False),
     _p("gate.max_abs", "double", "input gate: largest magnitude accepted in any incoming value", 1.0, 1e300,
        default=1e9, required=False),
+    _p("gate.expected_publishers", "integer",
+       "controller: act only while plant/state and eso/estimate each have exactly this many publishers "
+       "(a second one is a forged source); 0 disables the check", 0, 64, default=1, required=False),
     _p("diagnostics.period_s", "double", "controller: sim-time period of /diagnostics [s]", 1e-4, 1e3,
        default=0.1, required=False),
     _p("diagnostics.warn_margin", "double",

@@ -63,6 +63,13 @@ class InputGate:
         self.last_content: tuple[tuple[float, ...], ...] | None = None
         self.last_reason = ""
 
+    def snapshot(self) -> tuple[int | None, int | None, tuple[tuple[float, ...], ...] | None]:
+        """The sequence state, to return to when later messages prove untrustworthy."""
+        return self.last_seq, self.last_stamp_ns, self.last_content
+
+    def restore(self, snap: tuple[int | None, int | None, tuple[tuple[float, ...], ...] | None]) -> None:
+        self.last_seq, self.last_stamp_ns, self.last_content = snap
+
     def _reject(self, reason: str, detail: str) -> Verdict:
         self.counters.rejected[reason] = self.counters.rejected.get(reason, 0) + 1
         self.last_reason = f"{self.stream}: {detail}"

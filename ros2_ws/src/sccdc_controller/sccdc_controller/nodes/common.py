@@ -239,29 +239,53 @@ def make_executor(kind: str | None = None) -> Any:
     return SingleThreadedExecutor()
 
 
-def run(make: Callable[[], Node], args: list[str] | None = None) -> int:
-    """The Jazzy ``main()`` of demo_nodes_py: init, spin, clean shutdown; config errors exit 2."""
+def spin_nodes(
+    makes: list[Callable[[], Node]],
+    args: list[str] | None = None,
+    finished: Callable[[list[Node]], bool] | None = None,
+    executor_kind: str | None = None,
+) -> int:
+    """The Jazzy ``main()`` of demo_nodes_py for one or several nodes on one executor.
+
+    Init, spin until shutdown (or ``finished(nodes)``), then let nodes with a ``drain``
+    record what is still in flight; on the way out every node's ``close()`` runs and
+    ``exit_code()`` counts. A configuration error exits 2.
+    """
     rclpy.init(args=args)
-    node: Node | None = None
+    nodes: list[Node] = []
     code = 0
+    done = finished or (lambda _: False)
     try:
-        executor = make_executor()
-        node = make()
-        executor.add_node(node)
+        executor = make_executor(executor_kind)
+        for make in makes:
+            nodes.append(make())
+            executor.add_node(nodes[-1])
         # spin_once in a loop: EventsExecutor.spin() fired no timer and ignored SIGINT and
         # SIGTERM here (rclpy 7.1.6); spin_once does both
-        while rclpy.ok():
+        while rclpy.ok() and not done(nodes):
             executor.spin_once(timeout_sec=0.1)
+        if done(nodes):
+            for node in nodes:
+                drain = getattr(node, "drain", None)
+                if drain is not None:
+                    drain(lambda: executor.spin_once(timeout_sec=0.02))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr, flush=True)
         code = 2
     finally:
-        if node is not None:
+        for node in nodes:
             closer = getattr(node, "close", None)
             if closer is not None:
                 closer()
+            exit_code = getattr(node, "exit_code", None)
+            code = code or (exit_code() if exit_code is not None else 0)
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def run(make: Callable[[], Node], args: list[str] | None = None) -> int:
+    """``main()`` of a single-node executable."""
+    return spin_nodes([make], args)

@@ -64,8 +64,13 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(ControlCommand, common.TOPIC_COMMAND, common.STACK_QOS)
         self.status_pub = self.create_publisher(ConstraintStatus, common.TOPIC_STATUS, common.STACK_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.STACK_QOS)
-        self.create_subscription(PlantState, common.TOPIC_STATE, self.on_state, common.STACK_QOS)
-        self.create_subscription(EsoEstimate, common.TOPIC_ESTIMATE, self.on_estimate, common.STACK_QOS)
+        self.state_sub = self.create_subscription(PlantState, common.TOPIC_STATE, self.on_state, common.STACK_QOS)
+        self.est_sub = self.create_subscription(EsoEstimate, common.TOPIC_ESTIMATE, self.on_estimate,
+                                                common.STACK_QOS)
+        self.expected_publishers = int(self.cfg["gate.expected_publishers"])
+        self.isolation = ""
+        self.withheld = 0
+        self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
         # command: plant and ESO; status: nobody but the recorder
         self.gate = common.PeerGate(self, self.cfg, [(self.cmd_pub, 2, 1), (self.status_pub, 0, 1),
                                                      (self.diag_pub, 0, 1)])
@@ -126,6 +131,8 @@ class ControllerNode(Node):
             return
         if self.failed is not None or not self.gate.check():
             return
+        if self.expected_publishers and not self.sources_trusted(st):
+            return
         self.last_seq = seq
         if self.pending_params is not None and isinstance(self.ctrl, BacksteppingController):
             self.ctrl.params, self.pending_params = self.pending_params, None
@@ -147,6 +154,7 @@ class ControllerNode(Node):
             self.fail(st, f"non-finite input u = {u!r} at t = {t:.6g} s", z=[])
             return
         self.ctrl.advance(t, x, self.dt_s)
+        self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
         cmd = ControlCommand()
         cmd.header.stamp = st.header.stamp
         cmd.seq = self.out_seq
@@ -157,6 +165,35 @@ class ControllerNode(Node):
         z = list(out[1:1 + (self.n if isinstance(self.ctrl, BacksteppingController) else 1)])
         self.publish_status(st, z, feasible=True)
         self.out_seq += 1
+
+    def sources_trusted(self, st: PlantState) -> bool:
+        """Refuse to act while an input topic has an unexpected number of publishers.
+
+        SROS2 is not available in these wheels, so nothing authenticates a publisher; a
+        second publisher on the state or estimate topic is a forged (or stray) source,
+        and a command computed from either stream could follow it.
+        """
+        counts = {common.TOPIC_STATE: self.state_sub.get_publisher_count(),
+                  common.TOPIC_ESTIMATE: self.est_sub.get_publisher_count()}
+        bad = {t: c for t, c in counts.items() if c != self.expected_publishers}
+        if not bad:
+            if self.isolation:
+                self.get_logger().warning(f"publishers back to {self.expected_publishers} per input; acting again")
+                self.isolation = ""
+            return True
+        text = ", ".join(f"{t} has {c} publishers" for t, c in bad.items())
+        reason = f"not acting: {text} (expected {self.expected_publishers}): forged or stray source"
+        if reason != self.isolation:
+            self.get_logger().error(reason)
+        self.isolation = reason
+        self.withheld += 1
+        # forget what arrived since the last sample acted on: the true source re-sends it
+        self.state_gate.restore(self.trusted_snapshot[0])
+        self.est_gate.restore(self.trusted_snapshot[1])
+        self.state = self.estimate = None
+        margins = [k - abs(v) for k, v in zip(self.k_c, st.x, strict=True)]
+        self.publish_diagnostics(st, margins, reason)
+        return False
 
     def fail(self, st: PlantState, why: str, z: list[float]) -> None:
         self.failed = why
@@ -194,7 +231,8 @@ class ControllerNode(Node):
             level, text = DiagnosticStatus.OK, "inside every constraint"
         status = DiagnosticStatus(level=level, name="sccdc/controller", message=text, hardware_id="sccdc")
         status.values = [KeyValue(key=f"margin_x{i + 1}", value=f"{m:.6g}") for i, m in enumerate(margins)]
-        status.values += [KeyValue(key="law", value=self.law), KeyValue(key="sample", value=str(st.seq))]
+        status.values += [KeyValue(key="law", value=self.law), KeyValue(key="sample", value=str(st.seq)),
+                          KeyValue(key="withheld_untrusted_source", value=str(self.withheld))]
         for prefix, gate in (("state", self.state_gate), ("estimate", self.est_gate)):
             status.values += [KeyValue(key=f"{prefix}_{k}", value=str(v)) for k, v in gate.counters.as_dict().items()]
         if level == DiagnosticStatus.OK and (self.state_gate.counters.rejected_total

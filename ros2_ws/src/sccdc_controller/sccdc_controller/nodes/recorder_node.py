@@ -15,14 +15,12 @@ failure of the law.
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -166,6 +164,10 @@ class RecorderNode(Node):
                 # first to last plant sample seen: the loop's own time, start-up excluded
                 "loop_wall_s": (self.wall_last - self.wall_first) if self.wall_first is not None else 0.0}
 
+    def exit_code(self) -> int:
+        """3 when the sequence audit found messages missing."""
+        return 0 if self.audit()["recorded_equals_published"] else 3
+
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
@@ -180,30 +182,7 @@ class RecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node: RecorderNode | None = None
-    code = 0
-    try:
-        executor = common.make_executor()
-        node = RecorderNode()
-        executor.add_node(node)
-        while rclpy.ok() and not node.finished:
-            executor.spin_once(timeout_sec=0.1)
-        if node.finished:
-            node.drain(lambda: executor.spin_once(timeout_sec=0.02))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        print(f"config error: {exc}", file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.close()
-            if not node.audit()["recorded_equals_published"]:
-                code = code or 3
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return common.spin_nodes([RecorderNode], args, finished=lambda nodes: bool(nodes and nodes[0].finished))
 
 
 if __name__ == "__main__":
