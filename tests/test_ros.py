@@ -620,3 +620,33 @@ def test_forged_publisher_on_the_state_topic_is_detected_and_not_acted_on(
     u = h.step(_to_rclpy(states[1], PlantState), _to_rclpy(estimates[1], EsoEstimate))
     assert math.isfinite(u)
     h.close()
+
+
+# ------------------------------------------------------------------------------------
+# safety supervisor (issue 5, test 5)
+# ------------------------------------------------------------------------------------
+def test_supervisor_trips_within_one_period_of_a_breach_and_stops_the_plant(tmp_path: Path) -> None:
+    # RFC on Example 1 has no model or disturbance compensation: x2 leaves |x2| <= 40
+    bag = tmp_path / "bag"
+    runner.run_stack(str(EXAMPLES / "example1.yaml"), "rfc", 0.05, 1e-4, bag, [], composed=True, quiet=True,
+                     supervisor=True)
+    states = {m.seq: m for m in _recorded(bag, "/plant/state")}
+    breach = min(s for s, m in states.items() if abs(m.x[1]) > 40.0)
+    failures = [m for m in _recorded(bag, "/controller/status") if m.failure]
+    assert failures and failures[0].failure.startswith("supervisor stop: |x2|")
+    trip_sample = int(failures[0].failure.split("at sample ")[1])
+    last_sample = max(states)
+    print(f"supervisor: breach at sample {breach}, trip published at sample {trip_sample} "
+          f"(latency {trip_sample - breach} periods), plant's last sample {last_sample}")
+    assert trip_sample == breach
+    assert last_sample <= breach + 1  # the plant advanced at most the period already under way
+
+
+def test_supervisor_does_not_trip_in_a_nominal_run(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    runner.run_stack(str(EXAMPLES / "example1.yaml"), "sccdc", 0.1, 1e-4, bag, [], composed=True, quiet=True,
+                     supervisor=True)
+    assert not [m for m in _recorded(bag, "/controller/status") if m.failure]
+    audit = json.loads((bag / "recording.json").read_text())
+    assert audit["recorded_equals_published"] and audit["topics"]["/plant/state"]["recorded"] == 1001
+    print("supervisor: 0 false trips in 1000 nominal periods")

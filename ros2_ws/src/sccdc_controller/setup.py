@@ -30,6 +30,7 @@ setup(
             "controller_node = sccdc_controller.nodes.controller_node:main",
             "recorder_node = sccdc_controller.nodes.recorder_node:main",
             "composed = sccdc_controller.nodes.composed:main",
+            "supervisor_node = sccdc_controller.nodes.supervisor_node:main",
         ],
     },
 )

@@ -18,10 +18,12 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
 
 from sccdc_controller.core.gate import InputGate, Verdict
 from sccdc_controller.core.simulate import build_plant_runtime
 from sccdc_controller.nodes import common
+from sccdc_controller.nodes.supervisor_node import STOP_QOS, TOPIC_STOP
 from sccdc_msgs.msg import ControlCommand, PlantState
 
 
@@ -49,7 +51,8 @@ class PlantSimNode(Node):
         if self.mode == "lockstep":
             self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command, common.STACK_QOS)
             # state: ESO and controller; clock: nobody but the recorder
-            self.gate = common.PeerGate(self, self.cfg, [(self.state_pub, 2, 1), (self.clock_pub, 0, 1),
+            watchers = 2 + (1 if self.cfg["lockstep.supervisor"] else 0)  # ESO, controller (, supervisor)
+            self.gate = common.PeerGate(self, self.cfg, [(self.state_pub, watchers, 1), (self.clock_pub, 0, 1),
                                                          (self.diag_pub, 0, 1)])
             self.retry_s = float(self.cfg["lockstep.retry_s"])
             self.timer = self.create_timer(0.01, self.on_lockstep_timer)
@@ -58,6 +61,7 @@ class PlantSimNode(Node):
             self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command_rt,
                                      common.STACK_QOS)
             self.timer = self.create_timer(self.dt_s, self.on_realtime_tick)
+        self.create_subscription(String, TOPIC_STOP, self.on_stop, STOP_QOS)
         self.get_logger().info(
             f"plant n = {self.cfg.n}, dt = {self.dt_s:g} s, {self.last_k} steps, mode {self.mode}"
         )
@@ -77,6 +81,12 @@ class PlantSimNode(Node):
             level, text = common.gate_level(self.cmd_gate)
             values = {**{f"command_{k}": v for k, v in self.cmd_gate.counters.as_dict().items()}, "sample": self.k}
             self.diag_pub.publish(common.diagnostic("plant_sim", level, text, values, st))
+
+    def on_stop(self, msg: String) -> None:
+        """The supervisor's latched stop: advance no further, hold the state."""
+        if not self.done:
+            self.done = True
+            self.get_logger().error(f"stopped at sample {self.k} by {msg.data}")
 
     # -- lockstep -----------------------------------------------------------------------
     def on_lockstep_timer(self) -> None:

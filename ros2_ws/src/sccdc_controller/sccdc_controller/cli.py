@@ -155,7 +155,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"sccdc run {args.config} --controller {law}: {cfg.duration_s:g} s, dt {cfg.dt_s:g} s, {mode}; "
           f"bag {bag}")
     info = run_stack(args.config, law, cfg.duration_s, cfg.dt_s, bag, sets, args.composed,
-                     storage=args.storage, quiet=args.quiet)
+                     storage=args.storage, quiet=args.quiet, supervisor=args.supervisor)
     res = analysis.result_from_bag(stack, bag, info["wall_s"])
     feasible = report.feasible and res.barrier_crossed is None
     m = metrics(stack, res, cfg.duration_s, args.config, feasible)
@@ -274,6 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", help="metrics JSON (default: OUT/metrics.json)")
     p.add_argument("--out", help="directory of plots and metrics (default: out/<config>-<law>)")
     p.add_argument("--quiet", action="store_true", help="show only errors of the nodes")
+    p.add_argument("--supervisor", action="store_true",
+                   help="run the safety supervisor, which stops the plant at a constraint breach")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("bag-info", help="topics, counts, duration and types of a bag")
     p.add_argument("bag")

@@ -31,6 +31,7 @@ EXECUTABLES = {
     "controller": ("sccdc_controller", "controller_node"),
     "plant": ("plant_sim", "plant_sim"),
 }
+SUPERVISOR = ("sccdc_controller", "supervisor_node")
 COMPOSED = ("sccdc_controller", "composed")
 
 
@@ -144,14 +145,15 @@ def ros_args(config: str, sets: list[str], extra: dict[str, Any]) -> list[str]:
 
 def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, sets: list[str],
               composed: bool, storage: str = "mcap", quiet: bool = False,
-              stall_s: float = 30.0) -> dict[str, Any]:
+              stall_s: float = 30.0, supervisor: bool = False) -> dict[str, Any]:
     """Run the stack to the end of ``duration_s``; return wall time, exit codes, log tail."""
     if os.environ.get("ROS_SECURITY_ENABLE", "").lower() == "true":
         raise RunError("ROS_SECURITY_ENABLE=true, but these ROS 2 wheels have no DDS security "
                        "plugins (SROS2); refusing to run unsecured. Unset it to run without security.")
     steps = round(duration_s / dt_s)
     common_extra: dict[str, Any] = {"controller.law": law, "duration_s": repr(duration_s),
-                                    "lockstep.recorder": "true"}
+                                    "lockstep.recorder": "true",
+                                    "lockstep.supervisor": "true" if supervisor else "false"}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     if os.environ.get("SCCDC_DOMAIN_PER_RUN") == "1":
         # a domain of this run's own: a second run on this host (or a test) cannot cross-talk
@@ -166,15 +168,17 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
         if composed:
             extra = dict(common_extra, **{"bag.path": str(bag), "bag.expect_samples": steps + 1,
                                           "bag.storage": storage})
-            main = stack.start("composed", [str(executable(*COMPOSED)), *ros_args(config, sets, extra)],
+            flags = ["--supervisor"] if supervisor else []
+            main = stack.start("composed", [str(executable(*COMPOSED)), *flags, *ros_args(config, sets, extra)],
                                env)
         else:
             rec_extra = dict(common_extra, **{"bag.path": str(bag), "bag.expect_samples": steps + 1,
                                               "bag.storage": storage})
             main = stack.start("recorder", [str(executable(*EXECUTABLES["recorder"])),
                                             *ros_args(config, sets, rec_extra)], env)
-            for name in ("eso", "controller"):
-                argv = [str(executable(*EXECUTABLES[name])), *ros_args(config, sets, common_extra)]
+            for name in ("eso", "controller", *(("supervisor",) if supervisor else ())):
+                exe = SUPERVISOR if name == "supervisor" else EXECUTABLES[name]
+                argv = [str(executable(*exe)), *ros_args(config, sets, common_extra)]
                 stack.start(name, argv, env)
             stack.start("plant", [str(executable(*EXECUTABLES["plant"])),
                                   *ros_args(config, sets, common_extra)], env)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from typing import Any
 
 from rclpy.utilities import remove_ros_args
 
@@ -20,15 +21,20 @@ def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     parser = argparse.ArgumentParser(prog="composed")
     parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("SCCDC_EXECUTOR", "events"))
+    parser.add_argument("--supervisor", action="store_true", help="also run the safety supervisor")
     opts = parser.parse_args(remove_ros_args(argv)[1:])
     from plant_sim.plant_node import PlantSimNode
 
     from .controller_node import ControllerNode
     from .eso_node import EsoNode
     from .recorder_node import RecorderNode
+    from .supervisor_node import SupervisorNode
 
+    makes: list[Any] = [RecorderNode, EsoNode, ControllerNode, PlantSimNode]
+    if opts.supervisor:
+        makes.insert(1, SupervisorNode)
     # the recorder first: it decides when the run is over
-    return spin_nodes([RecorderNode, EsoNode, ControllerNode, PlantSimNode], argv,
+    return spin_nodes(makes, argv,
                       finished=lambda nodes: bool(nodes and nodes[0].finished), executor_kind=opts.executor)
 
 if __name__ == "__main__":

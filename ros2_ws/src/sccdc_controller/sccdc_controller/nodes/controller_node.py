@@ -18,6 +18,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from std_msgs.msg import String
 
 from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantState
 
@@ -27,6 +28,7 @@ from ..core.gate import InputGate, Verdict
 from ..core.laws import BacksteppingController, PiController
 from ..core.simulate import build_stack
 from . import common
+from .supervisor_node import STOP_QOS, TOPIC_STOP
 
 
 def blf_value(b: tuple[float, ...], L: tuple[float, ...], z: list[float]) -> float:
@@ -74,6 +76,7 @@ class ControllerNode(Node):
         # command: plant and ESO; status: nobody but the recorder
         self.gate = common.PeerGate(self, self.cfg, [(self.cmd_pub, 2, 1), (self.status_pub, 0, 1),
                                                      (self.diag_pub, 0, 1)])
+        self.create_subscription(String, TOPIC_STOP, self.on_stop, STOP_QOS)
         common.on_parameter_change(self, self.accept)
         self.get_logger().info(f"law {self.law}, n = {self.n}")
 
@@ -165,6 +168,16 @@ class ControllerNode(Node):
         z = list(out[1:1 + (self.n if isinstance(self.ctrl, BacksteppingController) else 1)])
         self.publish_status(st, z, feasible=True)
         self.out_seq += 1
+
+    def on_stop(self, msg: String) -> None:
+        """Report the supervisor's stop; the law stops acting with it."""
+        if self.failed is None:
+            st = self.state
+            if st is None:
+                self.failed = msg.data
+                self.get_logger().error(msg.data)
+            else:
+                self.fail(st, msg.data, z=[])
 
     def sources_trusted(self, st: PlantState) -> bool:
         """Refuse to act while an input topic has an unexpected number of publishers.
