@@ -650,3 +650,49 @@ def test_supervisor_does_not_trip_in_a_nominal_run(tmp_path: Path) -> None:
     audit = json.loads((bag / "recording.json").read_text())
     assert audit["recorded_equals_published"] and audit["topics"]["/plant/state"]["recorded"] == 1001
     print("supervisor: 0 false trips in 1000 nominal periods")
+
+
+# ------------------------------------------------------------------------------------
+# recorder killed (issue 5, test 6)
+# ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("kill_after_s", [1.2, 1.9])
+def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_readable(
+    kill_after_s: float, tmp_path: Path
+) -> None:
+    import os
+    import signal
+
+    config = str(EXAMPLES / "example1.yaml")
+    split_s, dt = 0.005, 1e-4
+    per_split = round(split_s / dt)
+    bag = tmp_path / "bag"
+    extra = {"controller.law": "sccdc", "duration_s": "1.0", "lockstep.recorder": "true"}
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    stack = runner.Stack(quiet=True)
+    rec = stack.start("recorder", [str(runner.executable(*runner.EXECUTABLES["recorder"])),
+                                   *runner.ros_args(config, [], {**extra, "bag.path": str(bag),
+                                                                 "bag.split_s": split_s})], env)
+    for name in ("eso", "controller", "plant"):
+        stack.start(name, [str(runner.executable(*runner.EXECUTABLES[name])), *runner.ros_args(config, [], extra)],
+                    env)
+    try:
+        end = time.monotonic() + 30
+        while stack.progress_t == 0.0:
+            assert time.monotonic() < end, "the loop did not start"
+            time.sleep(0.05)
+        time.sleep(kill_after_s)
+        os.kill(rec.popen.pid, signal.SIGKILL)
+        rec.popen.wait()
+    finally:
+        stack.stop()
+    dirs = sorted(d for d in bag.iterdir() if d.is_dir())
+    closed = [d for d in dirs if (d / "metadata.yaml").exists()]
+    open_splits = [d for d in dirs if not (d / "metadata.yaml").exists()]
+    assert len(open_splits) <= 1 and (not open_splits or open_splits[0] == dirs[-1])
+    seqs: list[int] = []
+    for d in closed:  # each closed split is a complete bag on its own
+        seqs += [int(m.seq) for t, _, m in bags.messages(d, ("/plant/state",)) if t == "/plant/state"]
+    assert seqs == list(range(len(seqs)))
+    assert len(seqs) % per_split == 0 or len(seqs) % per_split == 1  # closed splits end at a split boundary
+    print(f"recorder SIGKILL after {kill_after_s:g} s: {len(closed)} closed splits readable, {len(seqs)} samples "
+          f"kept, lost at most the open split ({per_split} samples = {split_s:g} s)")
