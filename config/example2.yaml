@@ -26,6 +26,7 @@
       delta: ["0", "-f0*sin(w_f*t)/m", "0"]
       x0: [0.4, 0.0, 0.0]
       k_c: [1.0, 10.0, 10.0]
+      units: ["rad", "rad/s", "A"]
       substeps: 1
     reference:
       x1d: "0.5*sin(pi*t)"

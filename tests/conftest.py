@@ -11,13 +11,23 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # ROS tests get their own domain and stay on this host, so parallel runs do not cross-talk
-os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
+os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 30)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_SECURITY_ENABLE", None)
 os.environ.pop("SCCDC_DOMAIN_PER_RUN", None)
 sys.path.insert(0, str(ROOT / "ros2_ws" / "src" / "sccdc_controller"))
 
 from sccdc_controller.core import config as cfgmod  # noqa: E402
+
+_DOMAIN_BASE = 100 + os.getpid() % 30  # + up to 99: domain ids stay <= 232 (Fast DDS ports)
+_domains = iter(range(10**6))
+
+
+@pytest.fixture(autouse=True)
+def _own_ros_domain(monkeypatch: pytest.MonkeyPatch) -> None:
+    # a domain per test: a stopped stack's publishers stay in the DDS graph until their
+    # lease expires, and the controller counts them as extra (forged) sources
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(_DOMAIN_BASE + next(_domains) % 100))
 
 
 @pytest.fixture(autouse=True)

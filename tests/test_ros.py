@@ -696,3 +696,18 @@ def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_rea
     assert len(seqs) % per_split == 0 or len(seqs) % per_split == 1  # closed splits end at a split boundary
     print(f"recorder SIGKILL after {kill_after_s:g} s: {len(closed)} closed splits readable, {len(seqs)} samples "
           f"kept, lost at most the open split ({per_split} samples = {split_s:g} s)")
+
+
+def test_real_time_mode_paces_the_plant_by_the_wall_clock(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    duration, dt = 0.3, 1e-3
+    runner.run_stack(str(EXAMPLES / "example2.yaml"), "sccdc", duration, dt, bag,
+                     ["timing.mode=realtime", f"dt_s={dt}"], composed=True, quiet=True)
+    audit = json.loads((bag / "recording.json").read_text())
+    states = audit["topics"]["/plant/state"]
+    assert states["recorded"] == states["published"] == round(duration / dt) + 1
+    # a wall-clock timer of period dt: the samples take (at least nearly) their sim time
+    assert audit["loop_wall_s"] >= 0.9 * duration
+    rec = bags.load_run(bag)
+    assert np.all(np.abs(rec.x) <= np.array([1.0, 10.0, 10.0]))
+    print(f"real time at {1 / dt:g} Hz: {states['recorded']} samples in {audit['loop_wall_s']:.3f} s wall")

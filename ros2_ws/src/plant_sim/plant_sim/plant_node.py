@@ -48,12 +48,12 @@ class PlantSimNode(Node):
         self.clock_pub = self.create_publisher(Clock, common.TOPIC_CLOCK, common.STACK_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.STACK_QOS)
         self.mode = str(self.cfg["timing.mode"])
+        # state: ESO and controller (and the supervisor); clock and diagnostics: the recorder
+        watchers = 2 + (1 if self.cfg["lockstep.supervisor"] else 0)
+        self.gate = common.PeerGate(self, self.cfg, [(self.state_pub, watchers, 1), (self.clock_pub, 0, 1),
+                                                     (self.diag_pub, 0, 1)])
         if self.mode == "lockstep":
             self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command, common.STACK_QOS)
-            # state: ESO and controller; clock: nobody but the recorder
-            watchers = 2 + (1 if self.cfg["lockstep.supervisor"] else 0)  # ESO, controller (, supervisor)
-            self.gate = common.PeerGate(self, self.cfg, [(self.state_pub, watchers, 1), (self.clock_pub, 0, 1),
-                                                         (self.diag_pub, 0, 1)])
             self.retry_s = float(self.cfg["lockstep.retry_s"])
             self.timer = self.create_timer(0.01, self.on_lockstep_timer)
         else:
@@ -129,8 +129,9 @@ class PlantSimNode(Node):
         if self.done:
             return
         if not self.started:
-            self.started = True
-            self.publish_sample()
+            if self.gate.check():
+                self.started = True
+                self.publish_sample()
             return
         u = self.u_latest
         self.x = self.rt.step(self.k * self.dt_s, self.x, u)

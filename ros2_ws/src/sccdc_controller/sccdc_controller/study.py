@@ -176,6 +176,8 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
         return []
     n = cfg.n
     k_c = [float(v) for v in cfg["plant.k_c"]]
+    units = [f" [{u}]" if u else "" for u in cfg["plant.units"]]
+    rate = [f" [{u}/s]" if u else " [1/s]" for u in cfg["plant.units"]]
     number = int(cfg["report.first_figure"])
     paths: list[Path] = []
 
@@ -193,7 +195,7 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
     # 1. tracking
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     axes[0].plot(ran[0].result.t, ran[0].result.x1d, "k", label="x1d")  # type: ignore[union-attr]
-    axes[0].set_ylabel("x1d [state unit]")
+    axes[0].set_ylabel(f"x1d{units[0]}")
     axes[0].legend(loc="upper right")
     steady = 0.0
     for o in ran:
@@ -204,7 +206,7 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
         half = r.t >= r.t[-1] / 2
         steady = max(steady, float(np.max(np.abs(e[half]))) if np.any(half) else 0.0)
     axes[1].set_yscale("symlog", linthresh=max(steady / 10, 1e-6))
-    axes[1].set_ylabel("tracking error x1 - x1d (symlog)")
+    axes[1].set_ylabel(f"tracking error x1 - x1d{units[0]} (symlog)")
     axes[1].set_xlabel("t [s]")
     axes[1].legend(loc="upper right", ncol=len(ran), fontsize=8)
     for ax in axes:
@@ -223,9 +225,9 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
             if xh is not None:
                 axes[0].plot(r.t, xh, "--", color=COLORS.get(o.law), label=f"x̂{i + 1} ({o.law.upper()})")
                 axes[1].plot(r.t, r.x[:, i] - xh, color=COLORS.get(o.law), label=o.law.upper())
-        axes[0].set_ylabel(f"x{i + 1} and estimate")
+        axes[0].set_ylabel(f"x{i + 1} and estimate{units[i]}")
         axes[0].legend(loc="upper right", fontsize=8)
-        axes[1].set_ylabel(f"estimation error x{i + 1} - x̂{i + 1}")
+        axes[1].set_ylabel(f"error x{i + 1} - x̂{i + 1}{units[i]}")
         axes[1].set_yscale("symlog", linthresh=1e-4)
         axes[1].set_xlabel("t [s]")
         for ax in axes:
@@ -246,9 +248,9 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
                          label=f"xe_hat{ch} ({o.law.upper()})")
             axes[1].plot(r.t, r.delta[:, ch - 1] - r.xe_hat[:, ch - 1], color=COLORS.get(o.law),
                          label=o.law.upper())
-        axes[0].set_ylabel(f"Delta{ch} [unit of x{ch}/s]")
+        axes[0].set_ylabel(f"Delta{ch}{rate[ch - 1]}")
         axes[0].legend(loc="upper right", fontsize=8)
-        axes[1].set_ylabel("estimation error")
+        axes[1].set_ylabel(f"estimation error{rate[ch - 1]}")
         axes[1].set_yscale("symlog", linthresh=1e-2)
         axes[1].set_xlabel("t [s]")
         for ax in axes:
@@ -268,7 +270,7 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
             ax.plot(r.t, r.z[:, i], color=COLORS["sccdc"], label=f"z{i + 1}")
             ax.axhline(barriers[i], color="purple", lw=1, label=f"±L{i + 1} = {barriers[i]:g}")
             ax.axhline(-barriers[i], color="purple", lw=1)
-            ax.set_ylabel(f"z{i + 1}")
+            ax.set_ylabel(f"z{i + 1}{units[i]}")
             ax.legend(loc="upper right", fontsize=8)
             ax.grid(alpha=0.3)
         axes[-1, 0].set_xlabel("t [s]")
@@ -289,7 +291,7 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
         ax.axhspan(-top * 1.05, -k_c[i], color="red", alpha=0.12)
         ax.axhline(k_c[i], color="red", lw=1, label=f"±k_c{i + 1} = {k_c[i]:g}")
         ax.axhline(-k_c[i], color="red", lw=1)
-        ax.set_ylabel(f"x{i + 1}")
+        ax.set_ylabel(f"x{i + 1}{units[i]}")
         ax.legend(loc="upper right", fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("t [s]")

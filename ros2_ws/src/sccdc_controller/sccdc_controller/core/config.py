@@ -77,6 +77,8 @@ SCHEMA: tuple[Param, ...] = (
     _p("plant.x0", "double_array", "initial state x(0) [state units]", -1e9, 1e9, length="n"),
     _p("plant.k_c", "double_array", "state constraints |x_i| <= k_ci [state units]", 0.0, 1e12,
        lo_open=True, length="n"),
+    _p("plant.units", "string_array", "unit of each state, for figures (empty: dimensionless)",
+       length="n", required=False),
     _p("plant.substeps", "integer", "RK4 steps of the continuous plant per control period", 1, 10000,
        default=4, required=False),
     _p("reference.x1d", "string", "desired output trajectory x1d(t), an expression in t",
@@ -116,7 +118,7 @@ SCHEMA: tuple[Param, ...] = (
     _p("lockstep.retry_s", "double", "wall time without a command before the plant re-sends its state [s]",
        1e-3, 60.0, default=0.5, required=False),
     _p("lockstep.wait", "bool",
-       "lockstep: each node publishes its first sample only once every publisher of it is matched "
+       "each node publishes its first sample only once every publisher of it is matched "
        "with its expected subscribers (plant, ESO, controller, and the recorder when lockstep.recorder)",
        default=True, required=False),
     _p("lockstep.recorder", "bool", "lockstep: a recorder subscribes to every stack topic",
@@ -334,6 +336,7 @@ def validate(raw: Mapping[str, Any], source: str = "<config>") -> dict[str, Any]
             out[name] = check_value(SWEEP_CONSTANT_PARAM, name, value, n)
     out.setdefault("eso.xhat0", out["plant.x0"])
     out.setdefault("eso.xe0", (0.0,) * n)
+    out.setdefault("plant.units", ("",) * n)
     out.setdefault("sweep.duration_s", out["duration_s"])
     out.setdefault("sweep.x0_lo", out["plant.x0"])
     out.setdefault("sweep.x0_hi", out["plant.x0"])

@@ -169,7 +169,8 @@ class PeerGate:
 
     def __init__(self, node: Node, cfg: cfgmod.Config, expected: list[tuple[Any, int, int]]) -> None:
         rec = 1 if cfg["lockstep.recorder"] else 0
-        self.enabled = bool(cfg["lockstep.wait"]) and cfg["timing.mode"] == "lockstep"
+        # in real time too: a sample published before its subscribers match is lost to them
+        self.enabled = bool(cfg["lockstep.wait"])
         self.expected = [(pub, base + rec * per_rec) for pub, base, per_rec in expected]
         self.ready = not self.enabled
         self.node = node

@@ -60,7 +60,6 @@ class ControllerNode(Node):
         self.state_gate = InputGate("plant/state", {"x": (self.n,), "delta": (self.n, 0), "u": (1,)}, max_abs)
         self.est_gate = InputGate("eso/estimate", {"q": (self.nq,), "xe_hat": (self.n,)}, max_abs)
         self.failed: str | None = None
-        self.worst_level = DiagnosticStatus.OK
         self.diag_every = max(1, round(float(self.cfg["diagnostics.period_s"]) / self.dt_s))
         self.warn_margin = float(self.cfg["diagnostics.warn_margin"])
         self.cmd_pub = self.create_publisher(ControlCommand, common.TOPIC_COMMAND, common.STACK_QOS)
