@@ -68,7 +68,9 @@ def main() -> int:
         parts = selector.split(" -k ")
         cmd = [sys.executable, "-m", "pytest", "-q", "-s", parts[0], *(["-k", parts[1]] if len(parts) > 1 else [])]
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)  # noqa: S603 - our tests
-        figures = [m.group(1) for line in proc.stdout.splitlines() if (m := re.match(pattern, line.strip()))]
+        # pytest -s puts its progress dots in front of a test's first printed line
+        lines_out = [line.strip().lstrip(".") for line in proc.stdout.splitlines()]
+        figures = [m.group(1) for line in lines_out if (m := re.match(pattern, line))]
         verdict = "passed" if proc.returncode == 0 else f"FAILED (pytest exit {proc.returncode})"
         rows.append((promise, how, selector, figures, verdict))
         print(f"{verdict}: {selector}", file=sys.stderr)
