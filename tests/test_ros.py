@@ -678,7 +678,7 @@ def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_rea
     try:
         end = time.monotonic() + 30
         while stack.progress_t == 0.0:
-            assert time.monotonic() < end, "the loop did not start"
+            assert time.monotonic() < end, "the loop did not start:\n" + "\n".join(stack.log[-30:])
             time.sleep(0.05)
         time.sleep(kill_after_s)
         os.kill(rec.popen.pid, signal.SIGKILL)

@@ -256,6 +256,7 @@ def spin_nodes(
     nodes: list[Node] = []
     code = 0
     done = finished or (lambda _: False)
+    executor: Any = None
     try:
         executor = make_executor(executor_kind)
         for make in makes:
@@ -282,7 +283,11 @@ def spin_nodes(
                 closer()
             exit_code = getattr(node, "exit_code", None)
             code = code or (exit_code() if exit_code is not None else 0)
+            if executor is not None:
+                executor.remove_node(node)  # detached first: destroying an attached node can hang
             node.destroy_node()
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
     return code
 
