@@ -189,7 +189,8 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
                 if p is not main and p.popen.poll() is not None:
                     raise RunError(f"{p.name} exited with code {p.popen.returncode} before the run ended")
             if time.monotonic() - stack.progress_wall > stall_s:
-                raise RunError(f"no progress for {stall_s:g} s at t = {stack.progress_t:g} s")
+                tail = "\n".join(stack.log[-30:])
+                raise RunError(f"no progress for {stall_s:g} s at t = {stack.progress_t:g} s; last output:\n{tail}")
             if interactive and stack.progress_t != last_shown:
                 last_shown = stack.progress_t
                 pct = 100.0 * stack.progress_t / duration_s if duration_s else 100.0
