@@ -50,7 +50,9 @@ def stack(composed: bool, duration_s: float, executor: str) -> float:
                "--duration", str(duration_s), "--bag", str(bag), "--out", tmp, "--quiet"]
         if composed:
             cmd.append("--composed")
-        subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=True)
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=False)
+        if proc.returncode != 0:
+            raise RuntimeError(f"sccdc run failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
         audit = json.loads((bag / "recording.json").read_text())
         samples = audit["topics"]["/plant/state"]["recorded"]
         return (samples - 1) / audit["loop_wall_s"]
