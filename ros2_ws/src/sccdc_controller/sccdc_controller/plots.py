@@ -3,10 +3,31 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .core.simulate import SimResult
+
+
+def constraint_band(ax: Any, k_c: float, top: float, i: int) -> None:
+    """Shade ``|x_i| > k_ci`` up to ``top`` and draw the bounds (label ``±k_ci``)."""
+    ax.axhspan(k_c, top, color="red", alpha=0.12)
+    ax.axhspan(-top, -k_c, color="red", alpha=0.12)
+    ax.axhline(k_c, color="red", lw=1, label=f"±k_c{i + 1} = {k_c:g}")
+    ax.axhline(-k_c, color="red", lw=1)
+
+
+def barrier_lines(ax: Any, L: float, i: int) -> None:
+    """Draw the barriers ``±L_i`` of ``z_i``."""
+    ax.axhline(L, color="purple", lw=1, label=f"±L{i + 1} = {L:g}")
+    ax.axhline(-L, color="purple", lw=1)
+
+
+def finish_panel(ax: Any, ylabel: str) -> None:
+    ax.set_ylabel(ylabel)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
 
 
 def plot_run(res: SimResult, k_c: tuple[float, ...], barriers: tuple[float, ...] | None,
@@ -51,13 +72,8 @@ def plot_run(res: SimResult, k_c: tuple[float, ...], barriers: tuple[float, ...]
         ax = axes[i, 0]
         ax.plot(t, res.x[:, i], label=f"x{i + 1}")
         top = max(k_c[i] * 1.15, float(np.max(np.abs(res.x[:, i]))) if len(t) else k_c[i])
-        ax.axhspan(k_c[i], top, color="red", alpha=0.12)
-        ax.axhspan(-top, -k_c[i], color="red", alpha=0.12)
-        ax.axhline(k_c[i], color="red", lw=1, label=f"constraint ±k_c{i + 1} = {k_c[i]:g}")
-        ax.axhline(-k_c[i], color="red", lw=1)
-        ax.set_ylabel(f"x{i + 1}")
-        ax.legend(loc="upper right", fontsize=8)
-        ax.grid(alpha=0.3)
+        constraint_band(ax, k_c[i], top, i)
+        finish_panel(ax, f"x{i + 1}")
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(title + ": states and constraints")
     fig.tight_layout()
@@ -71,11 +87,8 @@ def plot_run(res: SimResult, k_c: tuple[float, ...], barriers: tuple[float, ...]
         ax = axes[i, 0]
         ax.plot(t, res.z[:, i], label=f"z{i + 1}")
         if barriers is not None:
-            ax.axhline(barriers[i], color="purple", lw=1, label=f"barrier ±L{i + 1} = {barriers[i]:g}")
-            ax.axhline(-barriers[i], color="purple", lw=1)
-        ax.set_ylabel(f"z{i + 1}")
-        ax.legend(loc="upper right", fontsize=8)
-        ax.grid(alpha=0.3)
+            barrier_lines(ax, barriers[i], i)
+        finish_panel(ax, f"z{i + 1}")
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(title + ": backstepping errors")
     fig.tight_layout()

@@ -28,6 +28,7 @@ from .core import config as cfgmod
 from .core.errors import SimulationError
 from .core.feasibility import check
 from .core.simulate import SimResult, Stack, build_stack, metrics, simulate
+from .plots import barrier_lines, constraint_band, finish_panel
 
 NEAR_BOUND = 0.05
 COLORS = {"sccdc": "tab:blue", "fnrcdc": "tab:orange", "flc": "tab:green", "rfc": "tab:red", "pi": "tab:purple"}
@@ -268,11 +269,8 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
         for i in range(n):
             ax = axes[i, 0]
             ax.plot(r.t, r.z[:, i], color=COLORS["sccdc"], label=f"z{i + 1}")
-            ax.axhline(barriers[i], color="purple", lw=1, label=f"±L{i + 1} = {barriers[i]:g}")
-            ax.axhline(-barriers[i], color="purple", lw=1)
-            ax.set_ylabel(f"z{i + 1}{units[i]}")
-            ax.legend(loc="upper right", fontsize=8)
-            ax.grid(alpha=0.3)
+            barrier_lines(ax, barriers[i], i)
+            finish_panel(ax, f"z{i + 1}{units[i]}")
         axes[-1, 0].set_xlabel("t [s]")
         fig.suptitle(f"{title}: z_i of SCCDC and their barriers")
         save(fig, "z_barriers")
@@ -287,13 +285,8 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
             assert r is not None
             ax.plot(r.t, r.x[:, i], color=COLORS.get(o.law), label=o.law.upper(), lw=1)
             top = max(top, float(np.max(np.abs(r.x[:, i]))))
-        ax.axhspan(k_c[i], top * 1.05, color="red", alpha=0.12)
-        ax.axhspan(-top * 1.05, -k_c[i], color="red", alpha=0.12)
-        ax.axhline(k_c[i], color="red", lw=1, label=f"±k_c{i + 1} = {k_c[i]:g}")
-        ax.axhline(-k_c[i], color="red", lw=1)
-        ax.set_ylabel(f"x{i + 1}{units[i]}")
-        ax.legend(loc="upper right", fontsize=8)
-        ax.grid(alpha=0.3)
+        constraint_band(ax, k_c[i], top * 1.05, i)
+        finish_panel(ax, f"x{i + 1}{units[i]}")
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(f"{title}: states with their constraints")
     save(fig, "states_constraints")
