@@ -16,9 +16,9 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then export SCCDC_DOMAIN_PER_RUN=1; fi
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
 export MPLBACKEND="${MPLBACKEND:-Agg}"
-# Fast DDS over UDP loopback only: a process killed with SIGKILL leaves its shared-memory
-# ports in /dev/shm, and a later participant of the same domain could hang at creation on
-# them (seen here: nodes that never logged a line); on loopback UDP the loop runs as fast
-# (raw ring, one process: 12.9 k vs 13.0 k cycles/s)
-export FASTDDS_BUILTIN_TRANSPORTS="${FASTDDS_BUILTIN_TRANSPORTS:-UDPv4}"
+# Fast DDS over UDP loopback only (config/dds/fastdds_udp_only.xml): a process killed with
+# SIGKILL leaves its shared-memory ports in /dev/shm, and later participants of the same
+# domain were seen to hang at creation on them (nodes that never logged a line).
+# FASTDDS_BUILTIN_TRANSPORTS=UDPv4 did not stop the shared-memory ports here; the profile does.
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_sccdc_root/config/dds/fastdds_udp_only.xml}"
 unset _sccdc_u
