@@ -711,3 +711,37 @@ def test_real_time_mode_paces_the_plant_by_the_wall_clock(tmp_path: Path) -> Non
     rec = bags.load_run(bag)
     assert np.all(np.abs(rec.x) <= np.array([1.0, 10.0, 10.0]))
     print(f"real time at {1 / dt:g} Hz: {states['recorded']} samples in {audit['loop_wall_s']:.3f} s wall")
+
+
+# ------------------------------------------------------------------------------------
+# observer health (issue 5)
+# ------------------------------------------------------------------------------------
+def test_diverging_observer_switches_the_controller_to_the_documented_fallback(
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    bag = GOLDEN / "example1_sccdc"
+    config, sets, _ = _golden_config(bag, tmp_path)
+    ros_context(config, ["controller.law:=sccdc"])
+    h = _ControllerHarness()
+    diags: list[Any] = []
+    h.probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(m.status), STACK_QOS)
+    states = _recorded(bag, "/plant/state")
+    estimates = {m.state_seq: m for m in _recorded(bag, "/eso/estimate")}
+    for s in states[:20]:
+        h.step(_to_rclpy(s, PlantState), _to_rclpy(estimates[s.seq], EsoEstimate))
+    assert not h.node.degraded  # a healthy observer: innovations ~1e-4 against a limit of 0.05 k_c
+    bad = _to_rclpy(estimates[20], EsoEstimate)
+    q = list(bad.q)
+    q[2] += 100.0  # xh2 far from x2: the observer diverges
+    bad.q = q
+    u = h.step(_to_rclpy(states[20], PlantState), bad)
+    cfg = cfgmod.load(config, [*sets, "controller.law=flc"])
+    flc = build_stack(cfg, "flc").controller
+    expected = flc.compute(states[20].seq * cfg.dt_s, tuple(states[20].x), tuple(q))[0]
+    assert u == pytest.approx(expected, rel=1e-12)
+    _spin_until(h.ex, lambda: any(d.level == DiagnosticStatus.ERROR and "observer diverging" in d.message
+                                  for d in diags))
+    print(f"observer health: divergence detected at sample 20, fallback FLC commanded u = {u:.6g}")
+    h.close()

@@ -45,6 +45,11 @@ PROMISES = [
      "tests/test_ros.py -k killed",
      r"^(recorder SIGKILL .*)$",
      "SIGKILL at two moments of a run with 5 ms splits"),
+    ("A diverging observer (innovation beyond eso.innovation_limit) is detected; the controller "
+     "falls back to FLC (model compensation, no disturbance estimate) and raises an alarm",
+     "tests/test_ros.py::test_diverging_observer_switches_the_controller_to_the_documented_fallback",
+     r"^(observer health: .*)$",
+     "an estimate with x_hat2 100 away from x2 fed to the controller after 20 healthy samples"),
     ("Recorded == published by sequence number",
      "tests/test_ros.py -k lockstep_over_ros",
      r"^(example\d/\w+ composed=\w+: .*)$",
@@ -54,7 +59,6 @@ PROMISES = [
 PENDING = [
     "Watchdog (deadline and liveliness QoS on state and estimate) with a configurable safe mode "
     "and recovery after a fresh feasibility check — not built yet.",
-    "ESO health (innovation bound, non-finite estimate) with a documented fallback law — not built yet.",
     "Fault injection on a running loop (drop 1/5/20/50 % of states, delay 1/2/5 periods, SIGSTOP "
     "and kill the plant): detection latency, time to safe mode, worst |x_i|/k_ci — needs the watchdog.",
     "Two hosts in network namespaces (veth pair), loop across them, then cut the link — not built yet.",

@@ -149,6 +149,10 @@ SCHEMA: tuple[Param, ...] = (
        default=0.0, required=False),
     _p("lockstep.supervisor", "bool", "lockstep: a safety supervisor subscribes to the plant state",
        default=False, required=False),
+    _p("eso.innovation_limit", "double_array",
+       "controller: observer health; |x_i - x_hat_i| beyond this (default 0.05 k_ci) means the observer "
+       "diverges, and the controller falls back to FLC (no disturbance compensation)", 0.0, 1e12,
+       lo_open=True, length="n", required=False),
     _p("gate.max_abs", "double", "input gate: largest magnitude accepted in any incoming value", 1.0, 1e300,
        default=1e9, required=False),
     _p("gate.expected_publishers", "integer",
@@ -337,6 +341,7 @@ def validate(raw: Mapping[str, Any], source: str = "<config>") -> dict[str, Any]
     out.setdefault("eso.xhat0", out["plant.x0"])
     out.setdefault("eso.xe0", (0.0,) * n)
     out.setdefault("plant.units", ("",) * n)
+    out.setdefault("eso.innovation_limit", tuple(0.05 * k for k in out["plant.k_c"]))
     out.setdefault("sweep.duration_s", out["duration_s"])
     out.setdefault("sweep.x0_lo", out["plant.x0"])
     out.setdefault("sweep.x0_hi", out["plant.x0"])

@@ -25,7 +25,7 @@ from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantS
 from ..core.config import Config
 from ..core.errors import BarrierCrossedError
 from ..core.gate import InputGate, Verdict
-from ..core.laws import BacksteppingController, PiController
+from ..core.laws import BacksteppingController, PiController, make_controller
 from ..core.simulate import build_stack
 from . import common
 from .supervisor_node import STOP_QOS, TOPIC_STOP
@@ -72,6 +72,15 @@ class ControllerNode(Node):
         self.isolation = ""
         self.withheld = 0
         self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
+        # observer health: which state each state estimate xh_j estimates, and the limits
+        self.innovation_pairs = [(int(name[2:]) - 1, k) for k, name in enumerate(self.stack.bank.state_names)
+                                 if name.startswith("xh")]
+        self.innovation_limit = tuple(float(v) for v in self.cfg["eso.innovation_limit"])
+        self.fallback: Any = None
+        self.degraded = ""
+        if self.law in ("sccdc", "fnrcdc") and self.innovation_pairs:
+            # FLC: the same model compensation without the observer's disturbance estimate
+            self.fallback = make_controller(self.cfg, self.stack.plant, self.stack.bank, "flc")
         # command: plant and ESO; status: nobody but the recorder
         self.gate = common.PeerGate(self, self.cfg, [(self.cmd_pub, 2, 1), (self.status_pub, 0, 1),
                                                      (self.diag_pub, 0, 1)])
@@ -143,8 +152,11 @@ class ControllerNode(Node):
             (self.ctrl.kp, self.ctrl.ki), self.pending_pi = self.pending_pi, None
         t = seq * self.dt_s
         x = tuple(st.x)
+        if self.fallback is not None and not self.degraded:
+            self.check_observer(st, est)
+        ctrl = self.fallback if self.degraded else self.ctrl
         try:
-            out = self.ctrl.compute(t, x, tuple(est.q))
+            out = ctrl.compute(t, x, tuple(est.q))
         except BarrierCrossedError as exc:
             self.fail(st, str(exc.at(t)), z=[exc.z])
             return
@@ -155,7 +167,7 @@ class ControllerNode(Node):
         if not common.all_finite((u,)):
             self.fail(st, f"non-finite input u = {u!r} at t = {t:.6g} s", z=[])
             return
-        self.ctrl.advance(t, x, self.dt_s)
+        ctrl.advance(t, x, self.dt_s)
         self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
         cmd = ControlCommand()
         cmd.header.stamp = st.header.stamp
@@ -167,6 +179,22 @@ class ControllerNode(Node):
         z = list(out[1:1 + (self.n if isinstance(self.ctrl, BacksteppingController) else 1)])
         self.publish_status(st, z, feasible=True)
         self.out_seq += 1
+
+    def check_observer(self, st: PlantState, est: EsoEstimate) -> None:
+        """Latch the fallback law once an innovation |x_j - xh_j| exceeds its limit.
+
+        A diverging observer feeds the law a garbage disturbance estimate; FLC keeps the
+        model compensation and drops the estimate. The switch is latched (a restart clears
+        it) and raised on /diagnostics at ERROR at once and with every later report.
+        """
+        for j, k in self.innovation_pairs:
+            innovation = abs(st.x[j] - est.q[k])
+            if innovation > self.innovation_limit[j]:
+                self.degraded = (f"observer diverging: |x{j + 1} - xh{j + 1}| = {innovation:.6g} > "
+                                 f"{self.innovation_limit[j]:.6g} at sample {st.seq}; fallback law FLC")
+                self.get_logger().error(self.degraded)
+                self.publish_diagnostics(st, [kc - abs(v) for kc, v in zip(self.k_c, st.x, strict=True)], None)
+                return
 
     def on_stop(self, msg: String) -> None:
         """Report the supervisor's stop; the law stops acting with it."""
@@ -224,8 +252,10 @@ class ControllerNode(Node):
         barriers = self.ctrl.barriers
         msg.barrier = list(barriers) if barriers is not None else []
         b = self.ctrl.b
-        msg.blf = (blf_value(b, barriers, z) if feasible and b is not None and barriers is not None
-                   and len(z) == len(barriers) else 0.0)
+        inside = barriers is not None and len(z) == len(barriers) and all(
+            abs(zi) < Li for zi, Li in zip(z, barriers, strict=True))
+        # the fallback law has no barrier: its z may lie outside L, where the BLF is undefined
+        msg.blf = blf_value(b, barriers, z) if feasible and inside and b is not None and barriers is not None else 0.0
         msg.violation = any(m < 0.0 for m in margins)
         msg.feasible = feasible and not msg.violation
         msg.failure = "" if feasible else (self.failed or "law failed")
@@ -235,6 +265,7 @@ class ControllerNode(Node):
 
     def publish_diagnostics(self, st: PlantState, margins: list[float], failure: str | None) -> None:
         worst = min(m / k for m, k in zip(margins, self.k_c, strict=True))
+        failure = failure or (self.degraded or None)
         if failure is not None or worst < 0.0:
             level, text = DiagnosticStatus.ERROR, failure or f"constraint violated (margin {worst:.3g} k_c)"
         elif worst < self.warn_margin:
