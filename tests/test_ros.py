@@ -273,15 +273,22 @@ class _ControllerHarness:
         self.probe.destroy_node()
 
 
-def test_gain_change_through_the_parameter_service_takes_effect_and_infeasible_one_is_refused(
+def _golden_controller(
     tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
-) -> None:
+) -> tuple[_ControllerHarness, Path, list[str], list[Any], dict[int, Any]]:
+    """An SCCDC controller node in this process, with the Example 1 golden bag's samples."""
     bag = GOLDEN / "example1_sccdc"
     config, sets, _ = _golden_config(bag, tmp_path)
     ros_context(config, ["controller.law:=sccdc"])
-    h = _ControllerHarness()
     states = _recorded(bag, "/plant/state")
     estimates = {m.state_seq: m for m in _recorded(bag, "/eso/estimate")}
+    return _ControllerHarness(), config, sets, states, estimates
+
+
+def test_gain_change_through_the_parameter_service_takes_effect_and_infeasible_one_is_refused(
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    h, config, sets, states, estimates = _golden_controller(tmp_path, ros_context)
     for s in states[:100]:
         h.step(_to_rclpy(s, PlantState), _to_rclpy(estimates[s.seq], EsoEstimate))
 
@@ -422,12 +429,7 @@ def _hostile_classes(good: list[float]) -> dict[str, Callable[[int, int], tuple[
 def test_hostile_messages_are_rejected_counted_and_never_reach_the_command(
     tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
 ) -> None:
-    bag = GOLDEN / "example1_sccdc"
-    config, _sets, _ = _golden_config(bag, tmp_path)
-    ros_context(config, ["controller.law:=sccdc"])
-    h = _ControllerHarness()
-    states = _recorded(bag, "/plant/state")
-    estimates = {m.state_seq: m for m in _recorded(bag, "/eso/estimate")}
+    h, _config, _, states, estimates = _golden_controller(tmp_path, ros_context)
     outputs: list[float] = []
     h.probe.create_subscription(ControlCommand, "controller/command", lambda m: outputs.append(m.u), STACK_QOS)
     for s in states[:6]:
@@ -591,14 +593,9 @@ def test_forged_publisher_on_the_state_topic_is_detected_and_not_acted_on(
 ) -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-    bag = GOLDEN / "example1_sccdc"
-    config, _, _ = _golden_config(bag, tmp_path)
-    ros_context(config, ["controller.law:=sccdc"])
-    h = _ControllerHarness()
+    h, _config, _, states, estimates = _golden_controller(tmp_path, ros_context)
     diags: list[Any] = []
     h.probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(m.status), STACK_QOS)
-    states = _recorded(bag, "/plant/state")
-    estimates = {m.state_seq: m for m in _recorded(bag, "/eso/estimate")}
     h.step(_to_rclpy(states[0], PlantState), _to_rclpy(estimates[0], EsoEstimate))
     forger = rclpy.create_node("forger")
     forged_pub = forger.create_publisher(PlantState, "plant/state", STACK_QOS)
@@ -721,14 +718,9 @@ def test_diverging_observer_switches_the_controller_to_the_documented_fallback(
 ) -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-    bag = GOLDEN / "example1_sccdc"
-    config, sets, _ = _golden_config(bag, tmp_path)
-    ros_context(config, ["controller.law:=sccdc"])
-    h = _ControllerHarness()
+    h, config, sets, states, estimates = _golden_controller(tmp_path, ros_context)
     diags: list[Any] = []
     h.probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(m.status), STACK_QOS)
-    states = _recorded(bag, "/plant/state")
-    estimates = {m.state_seq: m for m in _recorded(bag, "/eso/estimate")}
     for s in states[:20]:
         h.step(_to_rclpy(s, PlantState), _to_rclpy(estimates[s.seq], EsoEstimate))
     assert not h.node.degraded  # a healthy observer: innovations ~1e-4 against a limit of 0.05 k_c
