@@ -10,8 +10,18 @@ from typing import Any
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# Domain ids stay in 1..101: above 101, Fast DDS's ports (7400 + 250 * id + ...) fall into
+# Linux's ephemeral range (32768-60999), where any outgoing socket can take a port a
+# participant needs; three-process runs were seen to stall at start-up on such domains.
+_DOMAIN_OFFSET = (os.getpid() * 37) % 101
+
+
+def _domain(k: int) -> int:
+    return 1 + (_DOMAIN_OFFSET + k) % 101
+
+
 # ROS tests get their own domain and stay on this host, so parallel runs do not cross-talk
-os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 30)
+os.environ["ROS_DOMAIN_ID"] = str(_domain(0))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_SECURITY_ENABLE", None)
 os.environ.pop("SCCDC_DOMAIN_PER_RUN", None)
@@ -19,15 +29,14 @@ sys.path.insert(0, str(ROOT / "ros2_ws" / "src" / "sccdc_controller"))
 
 from sccdc_controller.core import config as cfgmod  # noqa: E402
 
-_DOMAIN_BASE = 100 + os.getpid() % 30  # + up to 99: domain ids stay <= 232 (Fast DDS ports)
-_domains = iter(range(10**6))
+_domains = iter(range(1, 10**6))
 
 
 @pytest.fixture(autouse=True)
 def _own_ros_domain(monkeypatch: pytest.MonkeyPatch) -> None:
     # a domain per test: a stopped stack's publishers stay in the DDS graph until their
     # lease expires, and the controller counts them as extra (forged) sources
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(_DOMAIN_BASE + next(_domains) % 100))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(_domain(next(_domains))))
 
 
 @pytest.fixture(autouse=True)

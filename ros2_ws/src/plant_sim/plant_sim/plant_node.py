@@ -7,8 +7,12 @@ middleware allows. If no command arrives within ``lockstep.retry_s`` the current
 sent again (same sequence number; downstream nodes answer repeats from their cache), which
 covers discovery races at start-up.
 
-Real time (``timing.mode: realtime``): a wall-clock timer of period ``dt_s`` integrates with
-the latest command held and publishes every sample, as a sampled real plant would.
+Real time (``timing.mode: realtime``): sample 0 is offered every period until the first
+command answers it (the plant does not run open-loop while the nodes discover each
+other); from then on a wall-clock timer of period ``dt_s`` integrates with the latest
+command held and publishes every sample, as a sampled real plant would. The state is
+stamped with the wall clock at sampling (``/clock`` keeps the sim time) and offers the
+watchdog's deadline and liveliness QoS (:func:`common.watched_qos`).
 """
 
 from __future__ import annotations
@@ -44,10 +48,11 @@ class PlantSimNode(Node):
         self.started = False
         self.done = False
         self.last_progress_wall = time.monotonic()
-        self.state_pub = self.create_publisher(PlantState, common.TOPIC_STATE, common.STACK_QOS)
+        self.mode = str(self.cfg["timing.mode"])
+        self.state_pub = self.create_publisher(PlantState, common.TOPIC_STATE, common.watched_qos(self.cfg))
         self.clock_pub = self.create_publisher(Clock, common.TOPIC_CLOCK, common.STACK_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.STACK_QOS)
-        self.mode = str(self.cfg["timing.mode"])
+
         # state: ESO and controller (and the supervisor); clock and diagnostics: the recorder
         watchers = 2 + (1 if self.cfg["lockstep.supervisor"] else 0)
         self.gate = common.PeerGate(self, self.cfg, [(self.state_pub, watchers, 1), (self.clock_pub, 0, 1),
@@ -58,6 +63,8 @@ class PlantSimNode(Node):
             self.timer = self.create_timer(0.01, self.on_lockstep_timer)
         else:
             self.u_latest = 0.0
+            self.offer: PlantState | None = None
+            self.last_msg: PlantState | None = None
             self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command_rt,
                                      common.STACK_QOS)
             self.timer = self.create_timer(self.dt_s, self.on_realtime_tick)
@@ -71,12 +78,15 @@ class PlantSimNode(Node):
         st = common.stamp(t)
         self.clock_pub.publish(Clock(clock=st))
         msg = PlantState()
-        msg.header.stamp = st
+        # real time: stamped with the wall clock when sampled, as a hardware driver does, so
+        # the controller's watchdog can tell a late sample from a fresh one
+        msg.header.stamp = st if self.mode == "lockstep" else self.get_clock().now().to_msg()
         msg.seq = self.k
         msg.x = list(self.x)
         msg.delta = list(self.rt.delta(t, self.x))
         msg.u_applied = self.u_applied
         self.state_pub.publish(msg)
+        self.last_msg = msg
         if self.k % self.diag_every == 0:
             level, text = common.gate_level(self.cmd_gate)
             values = {**{f"command_{k}": v for k, v in self.cmd_gate.counters.as_dict().items()}, "sample": self.k}
@@ -124,14 +134,22 @@ class PlantSimNode(Node):
     def on_command_rt(self, msg: ControlCommand) -> None:
         if self.cmd_gate.check(msg.seq, common.stamp_ns(msg), {"u": (msg.u,)}) is Verdict.NEW:
             self.u_latest = msg.u
+            self.started = True
 
     def on_realtime_tick(self) -> None:
         if self.done:
             return
         if not self.started:
+            # the loop is not closed yet: offer sample 0 until a command answers it, so the
+            # plant does not run open-loop while the nodes still discover each other (3 s
+            # here at times); every period, so the watchdog's deadline holds, and the same
+            # message each time, so the receivers see a repeat, not a second sample 0
             if self.gate.check():
-                self.started = True
-                self.publish_sample()
+                if self.offer is None:
+                    self.publish_sample()
+                    self.offer = self.last_msg
+                else:
+                    self.state_pub.publish(self.offer)
             return
         u = self.u_latest
         self.x = self.rt.step(self.k * self.dt_s, self.x, u)

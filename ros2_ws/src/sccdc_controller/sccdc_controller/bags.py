@@ -212,7 +212,9 @@ def load_run(path: str | Path) -> RecordedRun:
         q=np.array([list(est[s].q) for s in seqs], dtype=float).reshape(len(seqs), -1),
         xe_hat=np.array([list(est[s].xe_hat) for s in seqs], dtype=float),
         u=np.array([cmd[s].u for s in seqs], dtype=float),
-        z=np.array([list(status[s].z) if s in status else [np.nan] * nz for s in seqs],
+        # a safe-mode status (real time) has no z: NaN, as for a sample without status
+        z=np.array([list(status[s].z) if s in status and len(status[s].z) == nz else [np.nan] * nz
+                    for s in seqs],
                    dtype=float).reshape(len(seqs), nz),
         failure=failure,
         stamps_ns=np.array([states[s].header.stamp.sec * 10**9 + states[s].header.stamp.nanosec

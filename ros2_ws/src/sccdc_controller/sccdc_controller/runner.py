@@ -97,6 +97,15 @@ class Stack:
         self.procs.append(proc)
         return proc
 
+    def tails(self, lines: int = 4) -> str:
+        """The last lines of every process, so a stall shows which node went quiet."""
+        out = []
+        with self.lock:
+            for p in self.procs:
+                own = [line for line in self.log if line.startswith(f"[{p.name}] ")]
+                out += own[-lines:] or [f"[{p.name}] (no output at all; PID {p.popen.pid})"]
+        return "\n".join(out)
+
     def stop(self, grace_s: float = 5.0) -> dict[str, int]:
         """SIGINT every live process, then SIGKILL after ``grace_s``; return exit codes."""
         for p in self.procs:
@@ -189,8 +198,8 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
                 if p is not main and p.popen.poll() is not None:
                     raise RunError(f"{p.name} exited with code {p.popen.returncode} before the run ended")
             if time.monotonic() - stack.progress_wall > stall_s:
-                tail = "\n".join(stack.log[-30:])
-                raise RunError(f"no progress for {stall_s:g} s at t = {stack.progress_t:g} s; last output:\n{tail}")
+                raise RunError(f"no progress for {stall_s:g} s at t = {stack.progress_t:g} s; "
+                               f"last output of each process:\n{stack.tails()}")
             if interactive and stack.progress_t != last_shown:
                 last_shown = stack.progress_t
                 pct = 100.0 * stack.progress_t / duration_s if duration_s else 100.0

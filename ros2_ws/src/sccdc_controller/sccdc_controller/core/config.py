@@ -153,6 +153,26 @@ SCHEMA: tuple[Param, ...] = (
        "controller: observer health; |x_i - x_hat_i| beyond this (default 0.05 k_ci) means the observer "
        "diverges, and the controller falls back to FLC (no disturbance compensation)", 0.0, 1e12,
        lo_open=True, length="n", required=False),
+    _p("watchdog.deadline_periods", "double",
+       "controller, real time: plant/state and eso/estimate are stale after this many periods without a "
+       "sample (the deadline QoS of both topics, offered by their publishers)", 1.0, 1e6, default=10.0,
+       required=False),
+    _p("watchdog.max_age_periods", "double",
+       "controller, real time: a state stamped more than this many periods before its arrival is stale "
+       "(stamps are the plant's wall clock: needs synchronized clocks across hosts); 0 disables",
+       0.0, 1e6, default=10.0, required=False),
+    _p("watchdog.lease_s", "double",
+       "liveliness lease of plant/state and eso/estimate (AUTOMATIC): a publisher silent for this long, "
+       "e.g. a frozen or killed process, has lost liveliness [s]", 1e-3, 3600.0, default=0.5, required=False),
+    _p("watchdog.safe_mode", "string",
+       "controller: command while the inputs are stale; hold = the last command the law computed from "
+       "fresh data, zero = u = 0", choices=("hold", "zero"), default="hold", required=False),
+    _p("watchdog.recover_samples", "integer",
+       "controller: fresh samples with no stale event among them before leaving safe mode (then the "
+       "feasibility check at the current sample must pass too)", 1, 10**6, default=10, required=False),
+    _p("watchdog.recover_z_fraction", "double",
+       "controller: leave safe mode only where every |z_i| <= this fraction of L_i (the BLF gain "
+       "1/(L_i^2 - z_i^2) is moderate there)", 0.0, 1.0, True, default=0.5, required=False),
     _p("gate.max_abs", "double", "input gate: largest magnitude accepted in any incoming value", 1.0, 1e300,
        default=1e9, required=False),
     _p("gate.expected_publishers", "integer",

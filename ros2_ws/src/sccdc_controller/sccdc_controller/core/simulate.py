@@ -62,6 +62,14 @@ class ObserverRuntime:
     step: Callable[..., State]
     q0: State
 
+    def restart(self, q: State, x: State) -> State:
+        """``q`` with every state estimate ``xh_j`` reset to the measured ``x_j``.
+
+        For a real-time gap too long to step across; the disturbance estimates are kept.
+        """
+        return tuple(x[int(name[2:]) - 1] if name.startswith("xh") else v
+                     for name, v in zip(self.bank.state_names, q, strict=True))
+
 
 def build_observer_runtime(cfg: Config, plant: PlantModel) -> ObserverRuntime:
     bank = build_eso(cfg, plant)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -23,11 +24,12 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
 from ..core import config as cfgmod
 from ..core.errors import ConfigError
@@ -47,6 +49,28 @@ STACK_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+
+
+def watched_qos(cfg: cfgmod.Config) -> QoSProfile:
+    """QoS of plant/state and eso/estimate: STACK_QOS, plus in real time the watchdog's.
+
+    Deadline and liveliness are requested by the controller and must be offered by the
+    publishers (DDS matches only when offered <= requested), so both sides use this
+    profile; subscribers without these policies (recorder, supervisor) request infinity
+    and match too. Lockstep has no wall-clock deadline: a slow loop is merely slow.
+    """
+    if str(cfg["timing.mode"]) != "realtime":
+        return STACK_QOS
+    deadline_s = float(cfg["watchdog.deadline_periods"]) * cfg.dt_s
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+        deadline=Duration(nanoseconds=round(deadline_s * 1e9)),
+        liveliness=LivelinessPolicy.AUTOMATIC,
+        liveliness_lease_duration=Duration(nanoseconds=round(float(cfg["watchdog.lease_s"]) * 1e9)),
+    )
+
 
 _TYPES = {
     "double": Parameter.Type.DOUBLE,
@@ -174,12 +198,21 @@ class PeerGate:
         self.expected = [(pub, base + rec * per_rec) for pub, base, per_rec in expected]
         self.ready = not self.enabled
         self.node = node
+        self._since = time.monotonic()
+        self._told = self._since
 
     def check(self) -> bool:
         if not self.ready:
             self.ready = all(pub.get_subscription_count() >= want for pub, want in self.expected)
             if self.ready:
                 self.node.get_logger().info("every publisher matched; lockstep can start")
+            elif time.monotonic() - self._told > 2.0:
+                # a stall at start-up is a discovery problem; say where it is
+                self._told = time.monotonic()
+                short = [f"{pub.topic_name} {pub.get_subscription_count()}/{want}"
+                         for pub, want in self.expected if pub.get_subscription_count() < want]
+                self.node.get_logger().warn(
+                    f"waiting {self._told - self._since:.0f} s for subscribers: " + ", ".join(short))
         return self.ready
 
 
@@ -264,8 +297,20 @@ def spin_nodes(
             executor.add_node(nodes[-1])
         # spin_once in a loop: EventsExecutor.spin() fired no timer and ignored SIGINT and
         # SIGTERM here (rclpy 7.1.6); spin_once does both
+        executor_errors = 0
         while rclpy.ok() and not done(nodes):
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except RuntimeError as exc:
+                # rclpy 7.1.6's EventsExecutor now and then fails to hand a callback its
+                # argument ("Unable to convert call argument '0' to Python object"), seen in
+                # real-time runs with deadline QoS; one event is lost, the node must not be
+                # (it ended the ESO process before). Logged, counted, and the exit code says so.
+                if "Unable to convert call argument" not in str(exc):
+                    raise
+                executor_errors += 1
+                nodes[0].get_logger().error(f"executor dropped a callback ({executor_errors} so far): {exc}")
+                code = 4
         if done(nodes):
             for node in nodes:
                 drain = getattr(node, "drain", None)

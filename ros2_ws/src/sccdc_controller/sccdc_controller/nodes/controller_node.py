@@ -9,6 +9,13 @@ sample would cross a barrier, and otherwise takes effect on the next sample.
 
 A barrier crossing means the law is undefined: no command is sent, the status says
 ``feasible = false`` and ``/diagnostics`` goes to ERROR, which ends a lockstep run.
+
+In real time a watchdog (:mod:`..core.watchdog`) guards the inputs: the deadline and
+liveliness QoS events of plant/state and eso/estimate, and the age of each state sample,
+put the controller in safe mode (``watchdog.safe_mode``: hold the last command computed
+from fresh data, or zero), sent every period and reported at ERROR with the status'
+``controller`` field ``safe-hold``/``safe-zero``; it leaves safe mode after
+``watchdog.recover_samples`` fresh samples (no stale event among them) and a passed feasibility check.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ import math
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import String
 
@@ -27,6 +35,7 @@ from ..core.errors import BarrierCrossedError
 from ..core.gate import InputGate, Verdict
 from ..core.laws import BacksteppingController, PiController, make_controller
 from ..core.simulate import build_stack
+from ..core.watchdog import Mode, Watchdog, WatchdogParams
 from . import common
 from .supervisor_node import STOP_QOS, TOPIC_STOP
 
@@ -65,9 +74,25 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(ControlCommand, common.TOPIC_COMMAND, common.STACK_QOS)
         self.status_pub = self.create_publisher(ConstraintStatus, common.TOPIC_STATUS, common.STACK_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.STACK_QOS)
-        self.state_sub = self.create_subscription(PlantState, common.TOPIC_STATE, self.on_state, common.STACK_QOS)
-        self.est_sub = self.create_subscription(EsoEstimate, common.TOPIC_ESTIMATE, self.on_estimate,
-                                                common.STACK_QOS)
+        self.watch: Watchdog | None = None
+        self.last_sample = round(self.cfg.duration_s / self.dt_s)
+        self.recover_z_fraction = float(self.cfg["watchdog.recover_z_fraction"])
+        self.episodes_told = 0
+        events: dict[str, Any] = {}
+        if str(self.cfg["timing.mode"]) == "realtime":
+            self.watch = Watchdog(WatchdogParams.from_config(self.cfg))
+            for topic in (common.TOPIC_STATE, common.TOPIC_ESTIMATE):
+                events[topic] = SubscriptionEventCallbacks(
+                    deadline=lambda info, topic=topic: self.on_deadline(topic, info),
+                    liveliness=lambda info, topic=topic: self.on_liveliness(topic, info))
+        qos = common.watched_qos(self.cfg)
+        self.state_sub = self.create_subscription(PlantState, common.TOPIC_STATE, self.on_state, qos,
+                                                  event_callbacks=events.get(common.TOPIC_STATE))
+        self.est_sub = self.create_subscription(EsoEstimate, common.TOPIC_ESTIMATE, self.on_estimate, qos,
+                                                event_callbacks=events.get(common.TOPIC_ESTIMATE))
+        self.acted_state: PlantState | None = None
+        self.safe_timer = self.create_timer(self.dt_s, self.on_safe_tick)
+        self.safe_timer.cancel()  # runs only in safe mode
         self.expected_publishers = int(self.cfg["gate.expected_publishers"])
         self.isolation = ""
         self.withheld = 0
@@ -128,7 +153,15 @@ class ControllerNode(Node):
             return
         if verdict is Verdict.REPEAT:
             if self.cached is not None and self.cached.state_seq == gate.last_seq:
-                self.cmd_pub.publish(self.cached)  # a retransmitted sample: same answer
+                # a retransmitted sample: the same answer, unless a newer command (safe
+                # mode) went out since, which the receivers would see as reordered
+                if self.cached.seq == self.out_seq - 1:
+                    self.cmd_pub.publish(self.cached)
+            else:
+                # not answered yet (publishers were not matched when it first came): the
+                # re-send is the plant asking again, so try again; without this the loop
+                # waited forever at start-up whenever the first sample beat discovery
+                self.try_step()
             return
         setattr(self, slot, msg)
         self.try_step()
@@ -145,6 +178,11 @@ class ControllerNode(Node):
         if self.expected_publishers and not self.sources_trusted(st):
             return
         self.last_seq = seq
+        if self.watch is not None and not self.watchdog_allows(st, est):
+            return
+        if self.watch is not None and seq >= self.last_sample:
+            # the plant's last sample: it stops now by design, which is no fault
+            self.watch.disarm()
         if self.pending_params is not None and isinstance(self.ctrl, BacksteppingController):
             self.ctrl.params, self.pending_params = self.pending_params, None
             self.get_logger().info(f"new gains in effect from sample {seq}")
@@ -168,6 +206,9 @@ class ControllerNode(Node):
             self.fail(st, f"non-finite input u = {u!r} at t = {t:.6g} s", z=[])
             return
         ctrl.advance(t, x, self.dt_s)
+        if self.watch is not None:
+            self.watch.acted(u)
+        self.acted_state = st
         self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
         cmd = ControlCommand()
         cmd.header.stamp = st.header.stamp
@@ -179,6 +220,110 @@ class ControllerNode(Node):
         z = list(out[1:1 + (self.n if isinstance(self.ctrl, BacksteppingController) else 1)])
         self.publish_status(st, z, feasible=True)
         self.out_seq += 1
+
+    # -- watchdog (real time) ---------------------------------------------------------------
+    def now_s(self) -> float:
+        # the ROS clock: system time in real time, the clock the plant stamps its samples with
+        return float(self.get_clock().now().nanoseconds) * 1e-9
+
+    def on_deadline(self, topic: str, info: Any) -> None:
+        assert self.watch is not None
+        if self.watch.disarmed:
+            return
+        self.watch.stale(self.now_s(), f"no {topic} sample for {1e3 * self.watch.p.deadline_s:.3g} ms "
+                                       f"(deadline missed, {info.total_count} so far)")
+        self.announce_watchdog()
+
+    def on_liveliness(self, topic: str, info: Any) -> None:
+        assert self.watch is not None
+        if info.alive_count == 0 and info.not_alive_count_change > 0 and not self.watch.disarmed:
+            self.watch.stale(self.now_s(), f"the publisher of {topic} lost liveliness "
+                                           f"(silent for its {self.watch.p.lease_s:g} s lease)")
+            self.announce_watchdog()
+
+    def watchdog_allows(self, st: PlantState, est: EsoEstimate) -> bool:
+        """May the law act on this fresh pair? In safe mode, answer with the safe command."""
+        assert self.watch is not None
+        now = self.now_s()
+        mode = self.watch.sample(now, st.seq, common.stamp_ns(st) * 1e-9)
+        if mode is Mode.RECOVERING:
+            why = self.feasibility_at(st, est)
+            if why is None:
+                episode = self.watch.episodes[-1]
+                self.watch.recovered(now)
+                self.safe_timer.cancel()
+                self.get_logger().warning(
+                    f"watchdog: fresh data and a feasible state at sample {st.seq}; the law acts again "
+                    f"after {now - episode.entered_s:.3f} s in safe mode")
+                return True
+            self.get_logger().warning(f"watchdog: still in safe mode, {why}", throttle_duration_sec=1.0)
+            mode = Mode.SAFE
+        if mode is Mode.SAFE:
+            self.announce_watchdog()
+            self.publish_safe(st)
+            return False
+        return True
+
+    def feasibility_at(self, st: PlantState, est: EsoEstimate) -> str | None:
+        """The check before leaving safe mode: constraints, observer and barriers at this sample."""
+        x = tuple(st.x)
+        for i, (xi, kc) in enumerate(zip(x, self.k_c, strict=True)):
+            if not abs(xi) < kc:
+                return f"|x{i + 1}| = {abs(xi):.6g} is not inside k_c{i + 1} = {kc:.6g}"
+        for j, k in self.innovation_pairs:
+            if abs(x[j] - est.q[k]) > self.innovation_limit[j]:
+                return f"|x{j + 1} - xh{j + 1}| = {abs(x[j] - est.q[k]):.6g} > {self.innovation_limit[j]:.6g}"
+        t = st.seq * self.dt_s
+        ctrl = self.fallback if self.degraded else self.ctrl
+        try:
+            out = ctrl.compute(t, x, tuple(est.q))
+        except BarrierCrossedError as exc:
+            return str(exc.at(t))
+        except (ZeroDivisionError, ValueError, OverflowError) as exc:
+            return f"the law cannot be evaluated: {exc}"
+        if not common.all_finite((out[0],)):
+            return f"the law gives u = {out[0]!r}"
+        barriers = ctrl.barriers if isinstance(ctrl, BacksteppingController) else None
+        if barriers:
+            # near a barrier the BLF gain 1/(L^2 - z^2) is large and the sampled loop can
+            # go unstable: resuming at |z1| close to L1 after a 1 s stale spell (dt 5 ms)
+            # sent Example 2 to |x|/k_c = 1669; resume only well inside the barriers
+            frac = self.recover_z_fraction
+            for i, (zi, Li) in enumerate(zip(out[1:1 + len(barriers)], barriers, strict=True)):
+                if abs(zi) > frac * Li:
+                    return f"|z{i + 1}| = {abs(zi):.6g} > {frac:g} L{i + 1} = {frac * Li:.6g}"
+        return None
+
+    def announce_watchdog(self) -> None:
+        """Log, report and start the safe command once per safe-mode episode."""
+        assert self.watch is not None
+        if len(self.watch.episodes) == self.episodes_told:
+            return
+        self.episodes_told = len(self.watch.episodes)
+        text = f"safe mode ({self.watch.p.safe_mode}, u = {self.watch.safe_command():.6g}): {self.watch.reason}"
+        self.get_logger().error(text)
+        self.safe_timer.reset()
+        st = self.state or self.acted_state
+        if st is not None:
+            self.publish_safe(st)
+            self.publish_diagnostics(st, [k - abs(v) for k, v in zip(self.k_c, st.x, strict=True)], text)
+
+    def on_safe_tick(self) -> None:
+        """Every period in safe mode: the safe command, whether or not anything arrives."""
+        st = self.state or self.acted_state
+        if self.watch is not None and self.watch.mode is not Mode.NOMINAL and st is not None:
+            self.publish_safe(st)
+
+    def publish_safe(self, st: PlantState) -> None:
+        assert self.watch is not None
+        cmd = ControlCommand()
+        cmd.header.stamp = st.header.stamp
+        cmd.seq = self.out_seq
+        cmd.state_seq = st.seq
+        cmd.u = self.watch.safe_command()
+        self.cmd_pub.publish(cmd)
+        self.publish_status(st, [], feasible=True, active=f"safe-{self.watch.p.safe_mode}")
+        self.out_seq += 1  # after the status: command and status of one answer share a seq
 
     def check_observer(self, st: PlantState, est: EsoEstimate) -> None:
         """Latch the fallback law once an innovation |x_j - xh_j| exceeds its limit.
@@ -241,13 +386,13 @@ class ControllerNode(Node):
         self.publish_status(st, z, feasible=False)
         self.publish_diagnostics(st, [k - abs(v) for k, v in zip(self.k_c, st.x, strict=True)], why)
 
-    def publish_status(self, st: PlantState, z: list[float], feasible: bool) -> None:
+    def publish_status(self, st: PlantState, z: list[float], feasible: bool, active: str = "") -> None:
         margins = [k - abs(v) for k, v in zip(self.k_c, st.x, strict=True)]
         msg = ConstraintStatus()
         msg.header.stamp = st.header.stamp
         msg.seq = self.out_seq
         msg.state_seq = st.seq
-        msg.controller = self.law
+        msg.controller = active or ("flc (fallback)" if self.degraded else self.law)
         msg.z = z
         barriers = self.ctrl.barriers
         msg.barrier = list(barriers) if barriers is not None else []
@@ -260,12 +405,12 @@ class ControllerNode(Node):
         msg.feasible = feasible and not msg.violation
         msg.failure = "" if feasible else (self.failed or "law failed")
         self.status_pub.publish(msg)
-        if not feasible or msg.violation or st.seq % self.diag_every == 0:
+        if not active and (not feasible or msg.violation or st.seq % self.diag_every == 0):
             self.publish_diagnostics(st, margins, None if feasible else self.failed)
 
     def publish_diagnostics(self, st: PlantState, margins: list[float], failure: str | None) -> None:
         worst = min(m / k for m, k in zip(margins, self.k_c, strict=True))
-        failure = failure or (self.degraded or None)
+        failure = failure or (self.watch.reason if self.watch is not None else "") or self.degraded or None
         if failure is not None or worst < 0.0:
             level, text = DiagnosticStatus.ERROR, failure or f"constraint violated (margin {worst:.3g} k_c)"
         elif worst < self.warn_margin:
@@ -276,6 +421,9 @@ class ControllerNode(Node):
         status.values = [KeyValue(key=f"margin_x{i + 1}", value=f"{m:.6g}") for i, m in enumerate(margins)]
         status.values += [KeyValue(key="law", value=self.law), KeyValue(key="sample", value=str(st.seq)),
                           KeyValue(key="withheld_untrusted_source", value=str(self.withheld))]
+        if self.watch is not None:
+            status.values += [KeyValue(key="watchdog_mode", value=self.watch.mode.value),
+                              KeyValue(key="safe_mode_episodes", value=str(len(self.watch.episodes)))]
         for prefix, gate in (("state", self.state_gate), ("estimate", self.est_gate)):
             status.values += [KeyValue(key=f"{prefix}_{k}", value=str(v)) for k, v in gate.counters.as_dict().items()]
         if level == DiagnosticStatus.OK and (self.state_gate.counters.rejected_total

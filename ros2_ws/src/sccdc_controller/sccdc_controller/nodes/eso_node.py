@@ -5,8 +5,9 @@ call the offline simulator makes, and publishes ``q_k``. The applied input comes
 sample (``PlantState.u_applied``), so the estimate cannot race the command topic; the
 command stream is still watched, and a command the plant did not apply is reported.
 Every input passes the core's :class:`~sccdc_controller.core.gate.InputGate` first; a
-repeated sample is answered from the cache; a sample that skips numbers is stepped once
-and counted (real-time mode can lose samples; lockstep cannot). Counters go to
+repeated sample is answered from the cache; a sample that skips numbers (real-time mode
+can lose samples; lockstep cannot) is counted and the observer is stepped across the gap
+(:meth:`EsoNode.advance`). Counters go to
 ``/diagnostics``.
 """
 
@@ -22,6 +23,9 @@ from ..core.eso import xe_hat_vector
 from ..core.gate import InputGate, Verdict
 from ..core.simulate import build_observer_runtime, build_plant_runtime
 from . import common
+
+#: beyond this many lost samples the observer is restarted instead of stepped across the gap
+MAX_GAP_PERIODS = 10_000
 
 
 class EsoNode(Node):
@@ -45,7 +49,7 @@ class EsoNode(Node):
         self.cmd_gate = InputGate("controller/command", {"u": (1,)}, max_abs)
         self.diag_every = max(1, round(float(self.cfg["diagnostics.period_s"]) / self.cfg.dt_s))
         self.commands: dict[int, float] = {}
-        self.pub = self.create_publisher(EsoEstimate, common.TOPIC_ESTIMATE, common.STACK_QOS)
+        self.pub = self.create_publisher(EsoEstimate, common.TOPIC_ESTIMATE, common.watched_qos(self.cfg))
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.STACK_QOS)
         self.create_subscription(PlantState, common.TOPIC_STATE, self.on_state, common.STACK_QOS)
         self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command, common.STACK_QOS)
@@ -75,6 +79,26 @@ class EsoNode(Node):
         if len(self.commands) > 64:
             self.commands.pop(min(self.commands))
 
+    def advance(self, periods: int, x: tuple[float, ...], u: float) -> tuple[float, ...]:
+        """Step the observer over ``periods`` sample periods ending at the sample ``x``.
+
+        Real time can lose samples. The controller missed the same ones (it acts on the
+        estimate of the sample it has), so the plant held ``u`` over the whole gap; the
+        measured state is interpolated linearly across it, the model the first-order-hold
+        discretization already makes within one period.
+        """
+        q = self.q
+        if periods > MAX_GAP_PERIODS:
+            self.get_logger().warning(f"{periods} samples missing; observer restarted from the measured state")
+            return self.rt.restart(q, x)
+        x0 = self.x_prev
+        prev = x0
+        for j in range(1, periods + 1):
+            xj = x if j == periods else tuple(a + (b - a) * j / periods for a, b in zip(x0, x, strict=True))
+            q = self.rt.step(prev, xj, (u,), q, self.constants)
+            prev = xj
+        return q
+
     def on_state(self, msg: PlantState) -> None:
         if not self.gate.check():
             return  # not matched yet: the plant re-sends the sample
@@ -93,12 +117,13 @@ class EsoNode(Node):
             self.cfg, self.pending = self.pending, None
             self.rt = build_observer_runtime(self.cfg, self.plant.plant)
         if self.last_seq is None or seq == 0:
-            self.q = self.rt.q0 if seq == 0 else self.q
+            # joining a running real-time plant late: start from the measured state, not x(0)
+            self.q = self.rt.q0 if seq == 0 else self.rt.restart(self.rt.q0, x)
         else:
             sent = self.commands.get(seq - 1)
             if sent is not None and sent != msg.u_applied:
                 self.counters["command_mismatch"] += 1
-            self.q = self.rt.step(self.x_prev, x, (msg.u_applied,), self.q, self.constants)
+            self.q = self.advance(seq - self.last_seq, x, msg.u_applied)
         self.x_prev = x
         self.last_seq = seq
         out = EsoEstimate()
