@@ -22,10 +22,17 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 RING = ROOT / "bench" / "ring.py"
+# a domain per run: a stopped run's endpoints stay in the graph until their lease ends, and
+# the controller counts them as forged sources (a stack after a ring on one domain failed)
+_DOMAINS = iter(range(int(os.environ.get("BENCH_DOMAIN", "60")), 10**6))
+
+
+def _domain() -> str:
+    return str(60 + (next(_DOMAINS) - 60) % 40)  # 60..99: below Linux's ephemeral ports
 
 
 def ring(processes: int, cycles: int, executor: str) -> float:
-    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("BENCH_DOMAIN", "91"))
+    env = dict(os.environ, ROS_DOMAIN_ID=_domain())
     if processes == 1:
         out = subprocess.run([sys.executable, str(RING), "all", str(cycles), executor], env=env,
                              capture_output=True, text=True, timeout=300, check=True).stdout
@@ -43,7 +50,8 @@ def ring(processes: int, cycles: int, executor: str) -> float:
 
 
 def stack(composed: bool, duration_s: float, executor: str) -> float:
-    env = dict(os.environ, SCCDC_EXECUTOR=executor, ROS_DOMAIN_ID=os.environ.get("BENCH_DOMAIN", "91"))
+    env = dict(os.environ, SCCDC_EXECUTOR=executor, ROS_DOMAIN_ID=_domain())
+    env.pop("SCCDC_DOMAIN_PER_RUN", None)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
         cmd = [sys.executable, "-m", "sccdc_controller.cli", "run", str(ROOT / "config" / "example1.yaml"),
@@ -52,7 +60,7 @@ def stack(composed: bool, duration_s: float, executor: str) -> float:
             cmd.append("--composed")
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=False)
         if proc.returncode != 0:
-            raise RuntimeError(f"sccdc run failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
+            raise RuntimeError(f"sccdc run failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
         audit = json.loads((bag / "recording.json").read_text())
         samples = audit["topics"]["/plant/state"]["recorded"]
         return (samples - 1) / audit["loop_wall_s"]

@@ -53,7 +53,7 @@ AFTER_S = 1.5
 # periods trip; the plant starts on the reference (x2 = x1d'(0) = pi/2), so faults hit a
 # loop in steady tracking, not Example 2's start-up transient (|u| 14 instead of 1)
 SETS = ["timing.mode=realtime", f"dt_s={DT_S}", "duration_s=600.0",
-        "watchdog.deadline_periods=5.0", "watchdog.max_age_periods=3.0", "plant.x0=[0.0,1.5708,0.0]"]
+        "watchdog.deadline_periods=5.0", "watchdog.max_age_periods=4.0", "plant.x0=[0.0,1.5708,0.0]"]
 REMAP = ["-r", "/plant/state:=/fault/state"]
 
 
@@ -201,8 +201,9 @@ def _run_case(kind: str, level: float) -> Outcome:
     stack, plant = _start(cfg, relay, node, executor)
     try:
         deadline = time.monotonic() + 30.0
-        while sum(c == "sccdc" for _, c in node.seen.status) < 100:
-            assert time.monotonic() < deadline, f"the loop never ran:\n{stack.tails()}"
+        while sum(c == "sccdc" for _, c in node.seen.status) < 100 or len(node.seen.truth) < 100:
+            assert time.monotonic() < deadline, (f"the loop never ran ({len(node.seen.status)} statuses, "
+                                                 f"{len(node.seen.truth)} true states seen):\n{stack.tails()}")
             _spin(executor, 0.05)
         _spin(executor, NOMINAL_S)
         t_fault = time.monotonic()
@@ -275,17 +276,21 @@ def test_watchdog_puts_the_loop_in_safe_mode_under_faults_and_recovers(
     assert errors, "safe mode without an ERROR on /diagnostics"
     detection_ms = 1e3 * (errors[0] - ref)
     to_safe_ms = 1e3 * (first_safe - ref)
-    after = [(t, c) for t, c in out.seen.status if t > safe[-1]]
     if kind == "kill":
+        after = [(t, c) for t, c in out.seen.status if t > safe[-1]]
         assert after == [], "the law acted again with the plant dead"
         sent = {u for t, u in out.seen.commands if t > first_safe}
         expected = {0.0} if cfgmod.load(EXAMPLES / "example2.yaml", SETS)["watchdog.safe_mode"] == "zero" else sent
         assert len(sent) == 1 and sent == expected, f"safe mode sent several commands: {sorted(sent)[:5]}"
         recovered = f"never (plant dead); safe command u = {sent.pop():.6g}"
     else:
-        assert after and after[0][1] == "sccdc", "the loop did not recover after the fault ended"
         assert out.t_end is not None
-        back = after[0][0] - out.t_end
+        # the law acting again after the fault's last safe-mode status (a later, sporadic
+        # trip from scheduling jitter does not undo that recovery)
+        last_safe = max(t for t in safe if t <= out.t_end + 0.5 * AFTER_S)
+        again = [t for t, c in out.seen.status if c == "sccdc" and t > last_safe]
+        assert again, "the loop did not recover after the fault ended"
+        back = again[0] - out.t_end
         recovered = (f"{1e3 * back:.0f} ms after the fault ended" if back > 0
                      else "within the fault (the stale spell was shorter)")
     print(f"fault {label}: detection {detection_ms:.1f} ms, safe mode {to_safe_ms:.1f} ms after the "

@@ -56,12 +56,21 @@ PROMISES = [
      "the recorder's audit in every lockstep test run; the runner fails a run whose audit does not hold"),
 ]
 
-PENDING = [
-    "Watchdog (deadline and liveliness QoS on state and estimate) with a configurable safe mode "
-    "and recovery after a fresh feasibility check — not built yet.",
-    "Fault injection on a running loop (drop 1/5/20/50 % of states, delay 1/2/5 periods, SIGSTOP "
-    "and kill the plant): detection latency, time to safe mode, worst |x_i|/k_ci — needs the watchdog.",
-    "Two hosts in network namespaces (veth pair), loop across them, then cut the link — not built yet.",
+PROMISES += [
+    ("Watchdog: stale state or estimate (deadline and liveliness QoS, sample age) puts the controller "
+     "in its safe mode (watchdog.safe_mode), reported at ERROR; it leaves safe mode only after fresh "
+     "samples and a passed feasibility check",
+     "tests/test_faults.py -m slow or not slow",
+     r"^(fault .*)$",
+     "Example 2 in real time at 200 Hz, three processes; a relay drops 1/5/20/50 % of the state samples "
+     "or delays them by 1/2/5 periods for 1 s; the plant is frozen (SIGSTOP, 1 s) or killed. Watchdog "
+     "limits of the test: deadline 5 periods, age 4 periods; safe mode zero (Example 2's)"),
+    ("Two hosts: the loop runs across network namespaces with the result of one host, and a cut link "
+     "trips the watchdog",
+     "tests/test_two_hosts.py",
+     r"^(two hosts, .*)$",
+     "plant in one network namespace, ESO, controller (and recorder) in another, over a veth pair the "
+     "test creates; lockstep compared with the offline simulator; real time with the link down for 1 s"),
 ]
 
 
@@ -69,8 +78,9 @@ def main() -> int:
     started = time.time()
     rows = []
     for promise, selector, pattern, how in PROMISES:
-        parts = selector.split(" -k ")
-        cmd = [sys.executable, "-m", "pytest", "-q", "-s", parts[0], *(["-k", parts[1]] if len(parts) > 1 else [])]
+        path, _, rest = selector.partition(" -")
+        option = {"k": "-k", "m": "-m"}.get(rest[:1], "")
+        cmd = [sys.executable, "-m", "pytest", "-q", "-s", path, *([option, rest[2:]] if option else [])]
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)  # noqa: S603 - our tests
         # pytest -s puts its progress dots in front of a test's first printed line
         lines_out = [line.strip().lstrip(".") for line in proc.stdout.splitlines()]
@@ -97,9 +107,17 @@ def main() -> int:
         "- SROS2 is not available in these wheels: with `ROS_SECURITY_ENABLE=true`, `sccdc run` refuses to "
         "start with a clear message (`test_recorder_refuses_to_overwrite_and_security_request_is_refused`).",
         "",
-        "## Not yet built (issue 5 continues)",
+        "## Known limits",
         "",
-        *[f"- {p}" for p in PENDING],
+        "- The watchdog runs in real time only: in lockstep the plant waits for the command, so there is no "
+        "stale state (the plant re-sends after `lockstep.retry_s`).",
+        "- The age check compares the plant's wall-clock stamp with the controller's clock: across real "
+        "hosts it needs synchronized clocks (chrony/PTP), or `watchdog.max_age_periods: 0`.",
+        "- `hold` keeps driving a plant that is not at rest: on Example 2, 1 s of a held input from steady "
+        "tracking took |x1| to 1.63 k_c1, so Example 2 ships `safe_mode: zero` (its motor coasts).",
+        "- rclpy 7.1.6's EventsExecutor now and then fails to hand a callback its argument "
+        "(`Unable to convert call argument '0'`); the nodes log it at ERROR, count it and keep running, "
+        "and exit with code 4 (it ended the ESO process before).",
         "",
     ]
     (ROOT / "docs" / "reliability.md").write_text("\n".join(lines), encoding="utf-8")

@@ -63,6 +63,12 @@ class PlantSimNode(Node):
             self.timer = self.create_timer(0.01, self.on_lockstep_timer)
         else:
             self.u_latest = 0.0
+            self.latency_ns: list[int] = []
+            self.late = 0
+            self.last_cmd_wall = time.monotonic()
+            self.timed_out = False
+            self.safe_zero = str(self.cfg["watchdog.safe_mode"]) == "zero"
+            self.cmd_timeout_s = float(self.cfg["watchdog.deadline_periods"]) * self.dt_s
             self.offer: PlantState | None = None
             self.last_msg: PlantState | None = None
             self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command_rt,
@@ -133,8 +139,31 @@ class PlantSimNode(Node):
     # -- real time ----------------------------------------------------------------------
     def on_command_rt(self, msg: ControlCommand) -> None:
         if self.cmd_gate.check(msg.seq, common.stamp_ns(msg), {"u": (msg.u,)}) is Verdict.NEW:
+            if self.started:
+                # sample-to-command latency on the plant's own clock (the stamp is its own)
+                self.latency_ns.append(self.get_clock().now().nanoseconds - common.stamp_ns(msg))
+                self.late += msg.state_seq < self.k  # after the next sample was taken: a period late
             self.u_latest = msg.u
             self.started = True
+            self.last_cmd_wall = time.monotonic()
+            if self.timed_out:
+                self.timed_out = False
+                self.get_logger().warning(f"commands back at sample {self.k}")
+
+    def actuator_input(self) -> float:
+        """The latest command, or zero once commands stop coming (a drive's command timeout).
+
+        The controller's safe mode cannot reach the plant over a cut link, so with
+        ``watchdog.safe_mode: zero`` the actuator side applies it itself after the same
+        deadline; with ``hold`` it keeps the last command, which is what hold means.
+        """
+        if self.safe_zero and time.monotonic() - self.last_cmd_wall > self.cmd_timeout_s:
+            if not self.timed_out:
+                self.timed_out = True
+                self.get_logger().error(f"no command for {1e3 * self.cmd_timeout_s:.3g} ms at sample {self.k}: "
+                                        "actuator timeout, u = 0")
+            return 0.0
+        return self.u_latest
 
     def on_realtime_tick(self) -> None:
         if self.done:
@@ -151,14 +180,17 @@ class PlantSimNode(Node):
                 else:
                     self.state_pub.publish(self.offer)
             return
-        u = self.u_latest
+        u = self.actuator_input()
         self.x = self.rt.step(self.k * self.dt_s, self.x, u)
         self.u_applied = u
         self.k += 1
         self.publish_sample()
         if self.k >= self.last_k:
             self.done = True
-            self.get_logger().info(f"run complete: {self.k} steps")
+            lat = sorted(self.latency_ns)
+            stats = (f"latency p50 {lat[len(lat) // 2] / 1e6:.3f} ms, p99 {lat[int(0.99 * (len(lat) - 1))] / 1e6:.3f} "
+                     f"ms, max {lat[-1] / 1e6:.3f} ms over {len(lat)} commands" if lat else "no commands")
+            self.get_logger().info(f"run complete: {self.k} steps; {stats}; {self.late} commands late")
 
 
 def main(args: list[str] | None = None) -> int:

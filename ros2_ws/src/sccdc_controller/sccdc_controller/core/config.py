@@ -166,7 +166,9 @@ SCHEMA: tuple[Param, ...] = (
        "e.g. a frozen or killed process, has lost liveliness [s]", 1e-3, 3600.0, default=0.5, required=False),
     _p("watchdog.safe_mode", "string",
        "controller: command while the inputs are stale; hold = the last command the law computed from "
-       "fresh data, zero = u = 0", choices=("hold", "zero"), default="hold", required=False),
+       "fresh data, zero = u = 0 (the real-time plant then also applies u = 0 when commands stop "
+       "for watchdog.deadline_periods, as a drive's command timeout would)", choices=("hold", "zero"),
+       default="hold", required=False),
     _p("watchdog.recover_samples", "integer",
        "controller: fresh samples with no stale event among them before leaving safe mode (then the "
        "feasibility check at the current sample must pass too)", 1, 10**6, default=10, required=False),

@@ -1,0 +1,333 @@
+"""The performance suite: us side by side with the peers and the limits (not a test).
+
+Run: ``bin/sccdc-perf`` (a few minutes; writes ``docs/performance.md`` and
+``docs/performance.json``). Every comparison is a ratio measured in the same run:
+
+1. per-step cost of the ESO and of SCCDC, n = 2..6, against the same law lambdified by
+   sympy without common-subexpression elimination, and against one bare Python call with
+   the same arguments (the floor);
+2. derivation of SCCDC, n = 2..6: one-off time and peak memory, cached load time;
+3. offline simulation, Examples 1 and 2: controller steps per second against
+   ``scipy.integrate.solve_ivp`` driving the same sampled-data loop, and the direct-call
+   floor (plant, ESO and law replaced by trivial functions);
+4. ROS lockstep loop: ``bench/ros_bench.py`` (raw rings vs the stack, both executors);
+5. real time at 1 kHz (three processes): period jitter, state-to-command latency and
+   missed deadlines, from the recorded bag;
+6. sweep scaling: M = 1, 10, 100, 1000 runs of Example 1 with 1 and 2 workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "ros2_ws" / "src" / "sccdc_controller"))
+sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from core_bench import floor_fn, per_call_ns  # noqa: E402
+
+from sccdc_controller.core import config as cfgmod  # noqa: E402
+from sccdc_controller.core.eso import build_eso  # noqa: E402
+from sccdc_controller.core.laws import derive_cached  # noqa: E402
+from sccdc_controller.core.model import build_plant  # noqa: E402
+from sccdc_controller.core.simulate import build_stack, simulate  # noqa: E402
+
+from conftest import chain_params, make_config  # noqa: E402
+
+#: lambdify prints the expression as a tree; beyond this many tree nodes it is not tried
+TREE_LIMIT = 200_000
+
+
+def tree_size(graph: Any, root: int) -> int:
+    """Nodes of the expression written out as a tree (what a printer without CSE emits)."""
+    size: dict[int, int] = {}
+    for nid in graph._topo([root]):
+        size[nid] = 1 + sum(size[a] for a in graph.nodes[nid].args)
+    return size[root]
+
+
+def to_sympy(graph: Any, root: int) -> Any:
+    import sympy
+
+    funcs = {"sin": sympy.sin, "cos": sympy.cos, "tan": sympy.tan, "exp": sympy.exp, "log": sympy.log,
+             "sqrt": sympy.sqrt, "tanh": sympy.tanh, "atan": sympy.atan, "abs": sympy.Abs, "sign": sympy.sign}
+    val: dict[int, Any] = {}
+    for nid in graph._topo([root]):
+        nd = graph.nodes[nid]
+        a = [val[i] for i in nd.args]
+        if nd.op == "const":
+            val[nid] = sympy.Float(nd.value)
+        elif nd.op == "var":
+            val[nid] = sympy.Symbol(nd.name)
+        elif nd.op == "add":
+            val[nid] = a[0] + a[1]
+        elif nd.op == "mul":
+            val[nid] = a[0] * a[1]
+        elif nd.op == "div":
+            val[nid] = a[0] / a[1]
+        elif nd.op == "powc":
+            val[nid] = a[0] ** sympy.Float(nd.value)
+        else:
+            val[nid] = funcs[nd.op](a[0])
+    return val[root]
+
+
+def per_step(orders: range) -> list[dict[str, Any]]:
+    import sympy
+
+    rows = []
+    print("1. per-step cost (ns per call, median of 5 x 20000 calls)")
+    for n in orders:
+        # equal, wide barriers: the point is the cost per call at a state inside them (with the
+        # suite's L1 = 0.8 the coupling term's D_i / D_{i-1} puts z3 beyond L3 at x(0) for n >= 3)
+        cfg = make_config(chain_params(n, **{"sccdc.L": [1e4] * n, "sccdc.b": [1e-5] * n}))
+        stack = build_stack(cfg, "sccdc")
+        d = stack.controller.derivation
+        x, q, p = stack.x0, stack.q0, stack.controller.params
+        law_args = ((0.1,), x, q, p)
+        floor = per_call_ns(floor_fn, law_args)
+        ours = per_call_ns(stack.controller.fn, law_args)
+        eso = per_call_ns(stack.eso_step, (x, x, (0.0,), q, stack.constants))
+        row: dict[str, Any] = {"n": n, "dag_nodes": d.node_count(), "floor_ns": floor, "sccdc_ns": ours,
+                               "eso_ns": eso, "sccdc_over_floor": ours / floor}
+        u = d.outputs[0]
+        row["tree_nodes"] = tree_size(d.graph, u)
+        if row["tree_nodes"] <= TREE_LIMIT:
+            names = [*d.state_vars, *d.eso_vars, *d.param_vars]
+            start = time.perf_counter()
+            lam = sympy.lambdify([sympy.Symbol("t"), *map(sympy.Symbol, names)], to_sympy(d.graph, u),
+                                 modules="math", cse=False)
+            row["lambdify_build_s"] = time.perf_counter() - start
+            flat = (0.1, *x, *q, *p)
+            ref = stack.controller.fn(*law_args)[0]
+            got = lam(*flat)
+            assert math.isclose(got, ref, rel_tol=1e-9, abs_tol=1e-9), (n, got, ref)  # the same law
+            row["lambdified_ns"] = per_call_ns(lam, flat, number=2000 if n >= 5 else 20000)
+            row["lambdified_over_sccdc"] = row["lambdified_ns"] / ours
+        print(f"   n={n}: floor {floor:.0f}, ESO {eso:.0f}, SCCDC {ours:.0f} ({ours / floor:.1f}x floor, "
+              f"{row['dag_nodes']} DAG nodes), lambdified "
+              + (f"{row['lambdified_ns']:.0f} ({row['lambdified_over_sccdc']:.1f}x ours, tree of "
+                 f"{row['tree_nodes']} nodes)" if "lambdified_ns" in row
+                 else f"not built: its tree has {row['tree_nodes']:.3g} nodes"), flush=True)
+        rows.append(row)
+    return rows
+
+
+def derivation(orders: range) -> list[dict[str, Any]]:
+    rows = []
+    print("2. derivation of SCCDC")
+    for n in orders:
+        with tempfile.TemporaryDirectory() as cache:
+            os.environ["SCCDC_CACHE_DIR"] = cache
+            cfg = make_config(chain_params(n))
+            plant = build_plant(cfg)
+            bank = build_eso(cfg, plant)
+            tracemalloc.start()
+            d = derive_cached(cfg, plant, bank, "sccdc")
+            peak = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+            plant2 = build_plant(cfg)
+            d2 = derive_cached(cfg, plant2, build_eso(cfg, plant2), "sccdc")
+            assert d2.from_cache
+            start = time.perf_counter()
+            stack = build_stack(cfg, "sccdc")  # what a node does at start-up, cache warm
+            startup = time.perf_counter() - start
+            del stack
+        row = {"n": n, "derive_s": d.derive_s, "peak_mib": peak / 2**20, "cached_load_s": d2.derive_s,
+               "build_stack_cached_s": startup, "dag_nodes": d.node_count()}
+        print(f"   n={n}: {d.derive_s:.3f} s, peak {row['peak_mib']:.1f} MiB, cached load {d2.derive_s:.3f} s, "
+              f"stack built from cache {startup:.3f} s", flush=True)
+        rows.append(row)
+    os.environ.pop("SCCDC_CACHE_DIR", None)
+    return rows
+
+
+def solve_ivp_loop(stack: Any, steps: int) -> float:
+    """The same sampled-data loop, the plant integrated by ``solve_ivp`` (RK45) per period."""
+    from scipy.integrate import solve_ivp
+
+    dt = stack.cfg.dt_s
+    funcs, consts = stack.funcs, stack.constants
+    x, q = stack.x0, stack.q0
+    ctrl = stack.controller
+
+    def rhs(t: float, y: np.ndarray, u: float) -> list[float]:
+        return list(funcs.rhs((t,), tuple(y), (u,), consts))
+
+    start = time.perf_counter()
+    for k in range(steps):
+        t = k * dt
+        u = ctrl.compute(t, x, q)[0]
+        ctrl.advance(t, x, dt)
+        sol = solve_ivp(rhs, (t, t + dt), x, args=(u,), rtol=1e-9, atol=1e-12)
+        xn = tuple(float(v) for v in sol.y[:, -1])
+        q = stack.eso_step(x, xn, (u,), q, consts)
+        x = xn
+    return steps / (time.perf_counter() - start)
+
+
+def floor_loop(steps: int, n: int) -> float:
+    """The loop with the plant, ESO and law replaced by trivial calls: the interpreter's floor."""
+    def plant(t: float, x: tuple[float, ...], u: float) -> tuple[float, ...]:
+        return x
+
+    def eso(x: Any, xn: Any, u: Any, q: Any, c: Any) -> Any:
+        return q
+
+    def law(t: Any, x: Any, q: Any, p: Any) -> tuple[float]:
+        return (0.0,)
+
+    x = q = (0.0,) * n
+    start = time.perf_counter()
+    for k in range(steps):
+        u = law((k * 1e-4,), x, q, ())[0]
+        xn = plant(k * 1e-4, x, u)
+        q = eso(x, xn, (u,), q, ())
+        x = xn
+    return steps / (time.perf_counter() - start)
+
+
+def offline() -> list[dict[str, Any]]:
+    rows = []
+    print("3. offline simulation (controller steps per second, median of 3)")
+    for example in ("example1", "example2"):
+        cfg = cfgmod.load(ROOT / "config" / f"{example}.yaml")
+        stack = build_stack(cfg, "sccdc")
+        res = [simulate(stack) for _ in range(3)]
+        ours = statistics.median(r.steps / r.wall_s for r in res)
+        ivp_steps = 2000
+        ivp = statistics.median(solve_ivp_loop(build_stack(cfg, "sccdc"), ivp_steps) for _ in range(3))
+        floor = statistics.median(floor_loop(res[0].steps, cfg.n) for _ in range(3))
+        row = {"example": example, "steps": res[0].steps, "dt_s": cfg.dt_s, "sccdc_steps_per_s": ours,
+               "solve_ivp_steps_per_s": ivp, "solve_ivp_steps": ivp_steps, "floor_steps_per_s": floor,
+               "over_solve_ivp": ours / ivp, "fraction_of_floor": ours / floor}
+        print(f"   {example}: ours {ours:,.0f}, solve_ivp loop {ivp:,.0f} ({ours / ivp:.0f}x), "
+              f"direct-call floor {floor:,.0f} (ours {ours / floor:.2f} of it)", flush=True)
+        rows.append(row)
+    return rows
+
+
+def ros_lockstep(cycles: int, repeats: int) -> dict[str, Any]:
+    print("4. ROS lockstep loop (bench/ros_bench.py)", flush=True)
+    out = ROOT / "docs" / "bench-ros.json"
+    subprocess.run([sys.executable, str(ROOT / "bench" / "ros_bench.py"), "--cycles", str(cycles),
+                    "--repeats", str(repeats), "--json", str(out)], check=True)
+    return dict(json.loads(out.read_text()))
+
+
+def realtime(cycles: int, dt_s: float = 1e-3) -> dict[str, Any]:
+    """Real time, three processes (Example 2, started on its reference).
+
+    Jitter: the plant's sample stamps (its wall clock at each tick) against ``dt_s``.
+    Latency and late commands: measured by the plant itself (``run complete`` line): from
+    taking sample k to receiving its command; a command that arrives after sample k+1
+    was taken is late (a missed deadline: the plant applies it a period late).
+    """
+    import re
+
+    from sccdc_controller import bags, runner
+
+    print(f"5. real time at {1 / dt_s:g} Hz, three processes, {cycles} cycles", flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / "bag"
+        sets = ["timing.mode=realtime", f"dt_s={dt_s}", "plant.x0=[0.0,1.5708,0.0]"]
+        info = runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", cycles * dt_s, dt_s, bag, sets,
+                                composed=False, quiet=True, stall_s=60.0)
+        stamps: dict[int, int] = {}
+        safe = 0
+        for topic, _ts, msg in bags.messages(bag, ("/plant/state", "/controller/status")):
+            if topic == "/plant/state":
+                stamps.setdefault(int(msg.seq), msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+            elif str(msg.controller).startswith("safe"):
+                safe += 1
+    line = next(x for x in info["log"] if "run complete" in x and "[plant]" in x)
+    m = re.search(r"latency p50 ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+) ms over (\d+) commands; (\d+) commands late",
+                  line)
+    assert m, line
+    seqs = sorted(stamps)[1:]  # sample 0 is offered until the loop closes
+    t = np.array([stamps[s] for s in seqs], dtype=float) * 1e-9
+    jitter = np.abs(np.diff(t) - dt_s)
+    late = int(m.group(5))
+    seen = int(m.group(4))
+    row = {"dt_s": dt_s, "cycles": len(seqs),
+           "period_jitter_ms": {"p50": 1e3 * float(np.percentile(jitter, 50)),
+                                "p99": 1e3 * float(np.percentile(jitter, 99)), "max": 1e3 * float(jitter.max())},
+           "latency_ms": {"p50": float(m.group(1)), "p99": float(m.group(2)), "max": float(m.group(3))},
+           "commands_seen": seen, "missed_deadlines": late, "missed_per_1e5": late / max(1, seen) * 1e5,
+           "safe_mode_statuses": safe}
+    j, la = row["period_jitter_ms"], row["latency_ms"]
+    print(f"   period jitter p50 {j['p50']:.3f} / p99 {j['p99']:.3f} / max {j['max']:.2f} ms; latency "
+          f"p50 {la['p50']:.3f} / p99 {la['p99']:.3f} / max {la['max']:.2f} ms; late commands {late} "
+          f"({row['missed_per_1e5']:.0f} per 1e5); safe-mode statuses {safe}", flush=True)
+    return row
+
+
+def sweep_scaling(sizes: tuple[int, ...], duration_s: float) -> list[dict[str, Any]]:
+    from sccdc_controller import sweep
+
+    print(f"6. sweep scaling (Example 1, sweep.duration_s = {duration_s:g})", flush=True)
+    rows = []
+    cfg_path = str(ROOT / "config" / "example1.yaml")
+    for m in sizes:
+        row: dict[str, Any] = {"runs": m}
+        for w in (1, 2):
+            doc = sweep.sweep(cfg_path, [f"sweep.duration_s={duration_s}"], "sccdc", m, 1, w, None)
+            row[f"wall_s_{w}w"] = doc["wall_s"]
+        row["speedup_2w"] = row["wall_s_1w"] / row["wall_s_2w"]
+        print(f"   M={m}: 1 worker {row['wall_s_1w']:.2f} s, 2 workers {row['wall_s_2w']:.2f} s "
+              f"({row['speedup_2w']:.2f}x)", flush=True)
+        rows.append(row)
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="smaller sizes, to check the suite runs")
+    ap.add_argument("--only", help="rerun these sections (comma-separated) into the last docs/performance.json")
+    args = ap.parse_args()
+    started = time.time()
+    doc: dict[str, Any] = {
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "machine": f"{platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}",
+    }
+    sections = {
+        "per_step": lambda: per_step(range(2, 5) if args.quick else range(2, 7)),
+        "derivation": lambda: derivation(range(2, 5) if args.quick else range(2, 7)),
+        "offline": offline,
+        "ros": lambda: ros_lockstep(1000 if args.quick else 3000, 1 if args.quick else 3),
+        # 1 kHz, and 200 Hz (the rate of the fault-injection tests)
+        "realtime": lambda: [realtime(2000 if args.quick else 20000, 1e-3),
+                             realtime(1000 if args.quick else 4000, 5e-3)],
+        "sweep": lambda: sweep_scaling((1, 10) if args.quick else (1, 10, 100, 1000), 0.05),
+    }
+    only = args.only.split(",") if args.only else list(sections)
+    if args.only:  # rerun some sections into the last full document
+        doc = {**json.loads((ROOT / "docs" / "performance.json").read_text()), **doc}
+    for name in only:
+        doc[name] = sections[name]()
+    doc["wall_s"] = time.time() - started if not args.only else doc.get("wall_s", 0.0)
+    (ROOT / "docs" / "performance.json").write_text(json.dumps(doc, indent=2) + "\n")
+    from perf_report import write_report
+
+    write_report(doc, ROOT / "docs" / "performance.md")
+    print(f"docs/performance.md and docs/performance.json written ({doc['wall_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
