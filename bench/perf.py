@@ -3,9 +3,9 @@
 Run: ``bin/sccdc-perf`` (a few minutes; writes ``docs/performance.md`` and
 ``docs/performance.json``). Every comparison is a ratio measured in the same run:
 
-1. per-step cost of the ESO and of SCCDC, n = 2..6, against the same law lambdified by
-   sympy without common-subexpression elimination, and against one bare Python call with
-   the same arguments (the floor);
+1. per-step cost of the ESO and of SCCDC, n = 2..6, with the Python and the native (C)
+   backend, against the same law lambdified by sympy without common-subexpression
+   elimination, and against one bare Python call with the same arguments (the floor);
 2. derivation of SCCDC, n = 2..6: one-off time and peak memory, cached load time;
 3. offline simulation, Examples 1 and 2: controller steps per second against
    ``scipy.integrate.solve_ivp`` driving the same sampled-data loop, and the direct-call
@@ -13,7 +13,8 @@ Run: ``bin/sccdc-perf`` (a few minutes; writes ``docs/performance.md`` and
 4. ROS lockstep loop: ``bench/ros_bench.py`` (raw rings vs the stack, both executors);
 5. real time at 1 kHz (three processes): period jitter, state-to-command latency and
    missed deadlines, from the recorded bag;
-6. sweep scaling: M = 1, 10, 100, 1000 runs of Example 1 with 1 and 2 workers.
+6. sweep scaling: M = 1, 10, 100, 1000 runs of Example 1 with 1 and 2 workers;
+7. a cProfile of the composed stack: what bounds the ROS loop.
 """
 
 from __future__ import annotations
@@ -92,6 +93,8 @@ def per_step(orders: range) -> list[dict[str, Any]]:
 
     rows = []
     print("1. per-step cost (ns per call, median of 5 x 20000 calls)")
+    # a fresh cache: the C compile time below is the cold one
+    os.environ["SCCDC_CACHE_DIR"] = tempfile.mkdtemp(prefix="sccdc-perf-")
     for n in orders:
         # equal, wide barriers: the point is the cost per call at a state inside them (with the
         # suite's L1 = 0.8 the coupling term's D_i / D_{i-1} puts z3 beyond L3 at x(0) for n >= 3)
@@ -103,8 +106,14 @@ def per_step(orders: range) -> list[dict[str, Any]]:
         floor = per_call_ns(floor_fn, law_args)
         ours = per_call_ns(stack.controller.fn, law_args)
         eso = per_call_ns(stack.eso_step, (x, x, (0.0,), q, stack.constants))
+        start = time.perf_counter()
+        native = d.compile("native")
+        compile_s = time.perf_counter() - start
+        assert native(*law_args) == stack.controller.fn(*law_args)  # bitwise the same law
+        native_ns = per_call_ns(native, law_args)
         row: dict[str, Any] = {"n": n, "dag_nodes": d.node_count(), "floor_ns": floor, "sccdc_ns": ours,
-                               "eso_ns": eso, "sccdc_over_floor": ours / floor}
+                               "eso_ns": eso, "sccdc_over_floor": ours / floor, "native_ns": native_ns,
+                               "native_over_floor": native_ns / floor, "native_compile_s": compile_s}
         u = d.outputs[0]
         row["tree_nodes"] = tree_size(d.graph, u)
         if row["tree_nodes"] <= TREE_LIMIT:
@@ -119,12 +128,14 @@ def per_step(orders: range) -> list[dict[str, Any]]:
             assert math.isclose(got, ref, rel_tol=1e-9, abs_tol=1e-9), (n, got, ref)  # the same law
             row["lambdified_ns"] = per_call_ns(lam, flat, number=2000 if n >= 5 else 20000)
             row["lambdified_over_sccdc"] = row["lambdified_ns"] / ours
+        print(f"   n={n}: native {native_ns:.0f} ({native_ns / floor:.1f}x floor; compiled in {compile_s:.2f} s)")
         print(f"   n={n}: floor {floor:.0f}, ESO {eso:.0f}, SCCDC {ours:.0f} ({ours / floor:.1f}x floor, "
               f"{row['dag_nodes']} DAG nodes), lambdified "
               + (f"{row['lambdified_ns']:.0f} ({row['lambdified_over_sccdc']:.1f}x ours, tree of "
                  f"{row['tree_nodes']} nodes)" if "lambdified_ns" in row
                  else f"not built: its tree has {row['tree_nodes']:.3g} nodes"), flush=True)
         rows.append(row)
+    os.environ.pop("SCCDC_CACHE_DIR", None)
     return rows
 
 
@@ -210,13 +221,17 @@ def offline() -> list[dict[str, Any]]:
         stack = build_stack(cfg, "sccdc")
         res = [simulate(stack) for _ in range(3)]
         ours = statistics.median(r.steps / r.wall_s for r in res)
+        native_stack = build_stack(cfg.with_overrides(["controller.backend=native"]), "sccdc")
+        native = statistics.median(r.steps / r.wall_s for r in (simulate(native_stack) for _ in range(3)))
         ivp_steps = 2000
         ivp = statistics.median(solve_ivp_loop(build_stack(cfg, "sccdc"), ivp_steps) for _ in range(3))
         floor = statistics.median(floor_loop(res[0].steps, cfg.n) for _ in range(3))
         row = {"example": example, "steps": res[0].steps, "dt_s": cfg.dt_s, "sccdc_steps_per_s": ours,
+               "native_steps_per_s": native,
                "solve_ivp_steps_per_s": ivp, "solve_ivp_steps": ivp_steps, "floor_steps_per_s": floor,
                "over_solve_ivp": ours / ivp, "fraction_of_floor": ours / floor}
-        print(f"   {example}: ours {ours:,.0f}, solve_ivp loop {ivp:,.0f} ({ours / ivp:.0f}x), "
+        print(f"   {example}: ours {ours:,.0f} (native law {native:,.0f}), solve_ivp loop {ivp:,.0f} "
+              f"({ours / ivp:.0f}x), "
               f"direct-call floor {floor:,.0f} (ours {ours / floor:.2f} of it)", flush=True)
         rows.append(row)
     return rows
@@ -295,6 +310,36 @@ def sweep_scaling(sizes: tuple[int, ...], duration_s: float) -> list[dict[str, A
     return rows
 
 
+def profile_composed(cycles: int = 5000) -> dict[str, Any]:
+    """cProfile of the composed stack (Example 1, lockstep, recorder on): where a cycle goes."""
+    import pstats
+
+    print(f"7. profile of the composed stack, {cycles} cycles (cProfile)", flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        prof, bag = Path(tmp) / "composed.prof", Path(tmp) / "bag"
+        env = dict(os.environ, ROS_DOMAIN_ID="59")
+        subprocess.run([sys.executable, "-m", "cProfile", "-o", str(prof), "-m", "sccdc_controller.nodes.composed",
+                        "--ros-args", "--params-file", str(ROOT / "config" / "example1.yaml"),
+                        "-p", f"duration_s:={cycles * 1e-4!r}", "-p", "lockstep.recorder:=true",
+                        "-p", f"bag.path:={bag}", "-p", f"bag.expect_samples:={cycles + 1}"],
+                       env=env, check=True, capture_output=True, text=True, timeout=600)
+        stats = pstats.Stats(str(prof))
+        total = stats.total_tt  # type: ignore[attr-defined]
+        rows = []
+        for (file, line, func), (_cc, nc, tt, ct, _callers) in stats.stats.items():  # type: ignore[attr-defined]
+            rows.append({"function": f"{Path(file).name}:{line}({func})" if line else func,
+                         "calls_per_cycle": nc / cycles, "tottime_s": tt, "cumtime_s": ct})
+    rows.sort(key=lambda r: -r["tottime_s"])
+    top = rows[:10]
+    recorder = next((r for r in rows if "recorder_node.py" in r["function"] and "on_message" in r["function"]), None)
+    doc = {"cycles": cycles, "total_s": total, "top": top,
+           "recorder_on_message_cumtime_s": recorder["cumtime_s"] if recorder else None}
+    for r in top[:6]:
+        print(f"   {r['function']}: {r['calls_per_cycle']:.1f} calls/cycle, {r['tottime_s']:.2f} s own "
+              f"({100 * r['tottime_s'] / total:.0f} %)", flush=True)
+    return doc
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="smaller sizes, to check the suite runs")
@@ -314,6 +359,7 @@ def main() -> int:
         "realtime": lambda: [realtime(2000 if args.quick else 20000, 1e-3),
                              realtime(1000 if args.quick else 4000, 5e-3)],
         "sweep": lambda: sweep_scaling((1, 10) if args.quick else (1, 10, 100, 1000), 0.05),
+        "profile": lambda: profile_composed(1000 if args.quick else 5000),
     }
     only = args.only.split(",") if args.only else list(sections)
     if args.only:  # rerun some sections into the last full document

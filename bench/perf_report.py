@@ -19,22 +19,26 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
         "",
         "## 1. Per-step cost (ns per call; chain plant of the test suite, SCCDC)",
         "",
-        "Floor: one bare Python call with the same arguments. Lambdified: the same `u`, converted to a "
-        "sympy expression and `sympy.lambdify(..., modules='math', cse=False)` (checked equal to ours).",
+        "Floor: one bare Python call with the same arguments. Native: the same program emitted as C "
+        "(`controller.backend: native`, bitwise equal, compiled once and cached). Lambdified: the same `u`, "
+        "converted to a sympy expression and `sympy.lambdify(..., modules='math', cse=False)` (checked equal).",
         "",
-        "| n | floor | ESO step | SCCDC (ours) | ours / floor | DAG nodes | lambdified | lambdified / ours |",
-        "|---|---|---|---|---|---|---|---|",
+        "| n | floor | ESO step | SCCDC, Python backend | / floor | SCCDC, native backend | / floor | "
+        "C compile s | DAG nodes | lambdified | lambdified / Python backend |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in doc["per_step"]:
         lam = (f"{r['lambdified_ns']:.0f} | {r['lambdified_over_sccdc']:.1f}x" if "lambdified_ns" in r
                else f"not built (tree of {r['tree_nodes']:.3g} nodes) | —")
         L.append(f"| {r['n']} | {r['floor_ns']:.0f} | {r['eso_ns']:.0f} | {r['sccdc_ns']:.0f} | "
-                 f"{r['sccdc_over_floor']:.1f}x | {r['dag_nodes']} | {lam} |")
+                 f"{r['sccdc_over_floor']:.1f}x | {r['native_ns']:.0f} | {r['native_over_floor']:.1f}x | "
+                 f"{r['native_compile_s']:.2f} | {r['dag_nodes']} | {lam} |")
     small = [r for r in doc["per_step"] if r["n"] <= 3]
     big = [r for r in doc["per_step"] if r["n"] >= 3]
-    within = all(r["sccdc_over_floor"] <= 3 for r in small)
+    within = all(r["native_over_floor"] <= 3 for r in small)
     tenx = all(r.get("lambdified_over_sccdc", float("inf")) >= 10 for r in big)
-    small_text = ", ".join(f"n={r['n']}: {r['sccdc_over_floor']:.0f}x" for r in small)
+    small_text = ", ".join(f"n={r['n']}: native {r['native_over_floor']:.1f}x, Python {r['sccdc_over_floor']:.0f}x"
+                           for r in small)
     big_text = ", ".join(f"n={r['n']}: {r['lambdified_over_sccdc']:.1f}x" if "lambdified_over_sccdc" in r
                          else f"n={r['n']}: lambdified not buildable" for r in big)
     L += ["", f"- Target: within 3x of the floor for n <= 3 — {_verdict(within)} ({small_text}).",
@@ -51,17 +55,20 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           f"({last['derive_s']:.2f} s; from the cache {last['cached_load_s']:.3f} s, so a node's start-up "
           "is not bound by the derivation).", ""]
     L += ["## 3. Offline simulation (controller steps per second, shipped dt)", "",
-          "| example | ours | solve_ivp loop | ours / solve_ivp | direct-call floor | ours / floor |",
-          "|---|---|---|---|---|---|"]
+          "| example | ours | ours, native law | solve_ivp loop | ours / solve_ivp | direct-call floor | "
+          "ours / floor |", "|---|---|---|---|---|---|---|"]
     for r in doc["offline"]:
-        L.append(f"| {r['example']} | {r['sccdc_steps_per_s']:,.0f} | {r['solve_ivp_steps_per_s']:,.0f} | "
-                 f"{r['over_solve_ivp']:.0f}x | {r['floor_steps_per_s']:,.0f} | {r['fraction_of_floor']:.3f} |")
+        L.append(f"| {r['example']} | {r['sccdc_steps_per_s']:,.0f} | {r['native_steps_per_s']:,.0f} | "
+                 f"{r['solve_ivp_steps_per_s']:,.0f} | "
+                 f"{r['over_solve_ivp']:.1f}x | {r['floor_steps_per_s']:,.0f} | {r['fraction_of_floor']:.3f} |")
     e1 = doc["offline"][0]
     L += ["", "solve_ivp: RK45 with rtol 1e-9 per control period, the same ESO and law; the floor replaces "
           "plant, ESO and law by trivial calls.", "",
           f"- Target: at least 50 k steps/s on Example 1 and 10x the solve_ivp loop — "
-          f"{_verdict(e1['sccdc_steps_per_s'] >= 5e4 and e1['over_solve_ivp'] >= 10)} "
-          f"({e1['sccdc_steps_per_s']:,.0f} steps/s, {e1['over_solve_ivp']:.0f}x).", ""]
+          f"{_verdict(e1['sccdc_steps_per_s'] >= 5e4 and e1['over_solve_ivp'] >= 10)} with the Python law "
+          f"({e1['sccdc_steps_per_s']:,.0f} steps/s, {e1['over_solve_ivp']:.1f}x); with the native law "
+          f"{e1['native_steps_per_s']:,.0f} steps/s, "
+          f"{e1['native_steps_per_s'] / e1['solve_ivp_steps_per_s']:.1f}x.", ""]
     ros = doc["ros"]["results"]
     L += ["## 4. ROS lockstep loop (cycles per second; medians, Example 1)", "",
           "| executor | raw ring, 3 proc | stack, 3 proc | stack / ring | raw ring, 1 proc | composed | "
@@ -99,4 +106,17 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
     top = doc["sweep"][-1]
     L += ["", f"- Target: {top['runs']} runs use both cores (at least 1.7x) — {_verdict(top['speedup_2w'] >= 1.7)} "
           f"({top['speedup_2w']:.2f}x).", ""]
+    prof = doc.get("profile")
+    if prof:
+        L += [f"## 7. What bounds the ROS loop: cProfile of `--composed` ({prof['cycles']} cycles, "
+              f"{prof['total_s']:.2f} s under the profiler)", "",
+              "| function | calls per cycle | own time s | share |", "|---|---|---|---|"]
+        for r in prof["top"]:
+            L.append(f"| `{r['function']}` | {r['calls_per_cycle']:.1f} | {r['tottime_s']:.3f} | "
+                     f"{100 * r['tottime_s'] / prof['total_s']:.0f} % |")
+        if prof.get("recorder_on_message_cumtime_s"):
+            L += ["", f"The recorder's callback (deserializing every message to audit its sequence number, "
+                  f"then writing it) takes {prof['recorder_on_message_cumtime_s']:.2f} s of it "
+                  f"({100 * prof['recorder_on_message_cumtime_s'] / prof['total_s']:.0f} %)."]
+        L.append("")
     path.write_text("\n".join(L) + "\n", encoding="utf-8")

@@ -115,6 +115,9 @@ def main() -> int:
         "hosts it needs synchronized clocks (chrony/PTP), or `watchdog.max_age_periods: 0`.",
         "- `hold` keeps driving a plant that is not at rest: on Example 2, 1 s of a held input from steady "
         "tracking took |x1| to 1.63 k_c1, so Example 2 ships `safe_mode: zero` (its motor coasts).",
+        "- Over a cut link the controller's safe command cannot reach the plant: with `safe_mode: zero` the "
+        "real-time plant applies u = 0 itself once commands stop for `watchdog.deadline_periods` (a drive's "
+        "command timeout); with `hold` it keeps the last command.",
         "- rclpy 7.1.6's EventsExecutor now and then fails to hand a callback its argument "
         "(`Unable to convert call argument '0'`); the nodes log it at ERROR, count it and keep running, "
         "and exit with code 4 (it ended the ESO process before).",

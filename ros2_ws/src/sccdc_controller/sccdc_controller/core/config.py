@@ -99,6 +99,10 @@ SCHEMA: tuple[Param, ...] = (
        -1e9, 1e9, length="n", required=False),
     _p("controller.law", "string", "control law the controller runs", choices=LAWS, default="sccdc",
        required=False),
+    _p("controller.backend", "string",
+       "how the derived law is evaluated: python (generated straight-line Python) or native (the same "
+       "program compiled as C, bitwise equal, needs a C compiler)", choices=("python", "native"),
+       default="python", required=False, read_only=True),
     _p("sccdc.k", "double_array", "SCCDC feedback gains k_i of eqs. (10), (14), (21)", 0.0, 1e9,
        lo_open=True, length="n"),
     _p("sccdc.b", "double_array", "SCCDC BLF weights b_i of eqs. (8), (12), (19)", 0.0, 1e9,

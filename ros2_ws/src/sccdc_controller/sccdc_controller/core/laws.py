@@ -77,7 +77,13 @@ class Derivation:
     def arg_groups(self) -> tuple[tuple[str, ...], ...]:
         return (("t",), self.state_vars, self.eso_vars, self.param_vars)
 
-    def compile(self) -> Callable[..., tuple[float, ...]]:
+    def compile(self, backend: str = "python") -> Callable[..., tuple[float, ...]]:
+        """The law as a function; ``native``: the same program compiled as C (:mod:`.native`)."""
+        if backend == "native":
+            from .native import compile_native
+
+            return compile_native(self.graph, self.outputs, self.arg_groups, name=f"{self.law}_law",
+                                  checks=self.checks)
         return compile_function(self.graph, self.outputs, self.arg_groups, name=f"{self.law}_law",
                                 checks=self.checks)
 
@@ -259,7 +265,7 @@ class BacksteppingController:
         self.name = derivation.law
         self.n = derivation.n
         self.derivation = derivation
-        self.fn = derivation.compile()
+        self.fn = derivation.compile(str(cfg["controller.backend"]))
         self.params = self.param_vector(cfg)
         self.barriers: tuple[float, ...] | None = (
             tuple(float(v) for v in cfg["sccdc.L"]) if derivation.law == "sccdc" else None
