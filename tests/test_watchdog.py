@@ -89,3 +89,14 @@ def test_a_sample_older_than_the_age_limit_is_stale() -> None:
     assert "old" in w.episodes[0].reason
     off = _watchdog(max_age_periods=0.0)
     assert off.sample(7 * DT, 0, 0.0) is Mode.NOMINAL  # 0 disables the age check
+
+
+def test_expired_reports_a_missing_sample_after_the_deadline_only_when_armed_and_nominal() -> None:
+    w = _watchdog()
+    assert not w.expired(10.0)  # nothing arrived yet: not armed
+    _feed(w, range(3))
+    last = 2 * DT
+    assert not w.expired(last + 5 * DT)  # exactly the deadline: not beyond it
+    assert w.expired(last + 5 * DT + 1e-6)
+    w.stale(1.0, "deadline missed")
+    assert not w.expired(2.0)  # already in safe mode

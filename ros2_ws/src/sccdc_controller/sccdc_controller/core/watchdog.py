@@ -17,8 +17,10 @@ watchdog decides, from what arrives and when, whether the law may act:
     only when it passes does the law act again. A stale
     event while recovering goes back to ``SAFE`` and restarts the count.
 
-The node feeds the events (QoS callbacks, sample arrivals) with wall-clock times; this
-module only keeps the books, so it is tested without middleware.
+The node feeds the events (QoS callbacks, sample arrivals, and a timer that asks
+:meth:`Watchdog.expired`, so that staleness is caught even if a QoS event callback is
+lost) with wall-clock times; this module only keeps the books, so it is tested without
+middleware.
 """
 
 from __future__ import annotations
@@ -110,6 +112,11 @@ class Watchdog:
         self.mode = Mode.SAFE
         self.episodes.append(Episode(reason, now_s, self.last_fresh_s))
         return True
+
+    def expired(self, now_s: float) -> bool:
+        """No fresh sample for longer than the deadline (the timer's check, beside the QoS event)."""
+        return (self.mode is Mode.NOMINAL and not self.disarmed and self.last_fresh_s is not None
+                and now_s - self.last_fresh_s > self.p.deadline_s)
 
     def sample(self, now_s: float, seq: int, stamp_s: float | None) -> Mode:
         """A gated, new sample arrived at ``now_s``; returns the mode to act in.

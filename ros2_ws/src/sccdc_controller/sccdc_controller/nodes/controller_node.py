@@ -93,6 +93,10 @@ class ControllerNode(Node):
         self.acted_state: PlantState | None = None
         self.safe_timer = self.create_timer(self.dt_s, self.on_safe_tick)
         self.safe_timer.cancel()  # runs only in safe mode
+        if self.watch is not None:
+            # a second, independent detector: rclpy 7.1.6's EventsExecutor was seen to drop QoS
+            # event callbacks ("Unable to convert call argument"), so arrival times are checked too
+            self.create_timer(self.watch.p.deadline_s / 2, self.on_watch_tick)
         self.expected_publishers = int(self.cfg["gate.expected_publishers"])
         self.isolation = ""
         self.withheld = 0
@@ -233,6 +237,15 @@ class ControllerNode(Node):
         self.watch.stale(self.now_s(), f"no {topic} sample for {1e3 * self.watch.p.deadline_s:.3g} ms "
                                        f"(deadline missed, {info.total_count} so far)")
         self.announce_watchdog()
+
+    def on_watch_tick(self) -> None:
+        assert self.watch is not None
+        now = self.now_s()
+        if self.watch.expired(now):
+            assert self.watch.last_fresh_s is not None
+            self.watch.stale(now, f"no fresh sample for {1e3 * (now - self.watch.last_fresh_s):.3g} ms "
+                                  f"(> deadline {1e3 * self.watch.p.deadline_s:.3g} ms; timer check)")
+            self.announce_watchdog()
 
     def on_liveliness(self, topic: str, info: Any) -> None:
         assert self.watch is not None
