@@ -355,9 +355,10 @@ def main() -> int:
         "derivation": lambda: derivation(range(2, 5) if args.quick else range(2, 7)),
         "offline": offline,
         "ros": lambda: ros_lockstep(1000 if args.quick else 3000, 1 if args.quick else 3),
-        # 1 kHz, and 200 Hz (the rate of the fault-injection tests)
+        # 1 kHz, 200 Hz (the rate of the fault-injection tests) and 100 Hz
         "realtime": lambda: [realtime(2000 if args.quick else 20000, 1e-3),
-                             realtime(1000 if args.quick else 4000, 5e-3)],
+                             realtime(1000 if args.quick else 4000, 5e-3),
+                             realtime(500 if args.quick else 4000, 1e-2)],
         "sweep": lambda: sweep_scaling((1, 10) if args.quick else (1, 10, 100, 1000), 0.05),
         "profile": lambda: profile_composed(1000 if args.quick else 5000),
     }

@@ -96,7 +96,7 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
               f"{rt['missed_deadlines']} of {rt['commands_seen']} ({rt['missed_per_1e5']:.0f} per 10^5); "
               f"safe-mode statuses: {rt['safe_mode_statuses']}. Latency: the plant's clock from taking "
               "sample k to receiving its command.", "",
-              f"- Target (1 kHz): p99 jitter under 10 % of the period and zero missed deadlines per 10^5 — "
+              f"- Target (stated for 1 kHz): p99 jitter under 10 % of the period and zero missed deadlines — "
               f"{_verdict(j['p99'] < 0.1 * period_ms and rt['missed_deadlines'] == 0)} at {period_ms:g} ms "
               f"(p99 jitter {100 * j['p99'] / period_ms:.0f} % of the period).", ""]
     L += ["## 6. Sweep scaling (Example 1, runs of `sweep.duration_s = 0.05` s)", "",
