@@ -363,8 +363,9 @@ def main() -> int:
         "profile": lambda: profile_composed(1000 if args.quick else 5000),
     }
     only = args.only.split(",") if args.only else list(sections)
-    if args.only:  # rerun some sections into the last full document
-        doc = {**json.loads((ROOT / "docs" / "performance.json").read_text()), **doc}
+    if args.only:  # rerun some sections into the last full document, which keeps its date
+        last = json.loads((ROOT / "docs" / "performance.json").read_text())
+        doc = {**last, "rerun": {**last.get("rerun", {}), **{name: doc["date"] for name in only}}}
     for name in only:
         doc[name] = sections[name]()
     doc["wall_s"] = time.time() - started if not args.only else doc.get("wall_s", 0.0)
