@@ -163,6 +163,7 @@ class Outcome:
     t_end: float | None
     seen: Probe
     k_c: tuple[float, ...]
+    safe_mode: str
 
     def safe_times(self) -> list[float]:
         return [t for t, c in self.seen.status if c.startswith("safe")]
@@ -230,7 +231,8 @@ def _run_case(kind: str, level: float) -> Outcome:
             print("\n".join(stack.log))
         executor.remove_node(node)
         node.destroy_node()
-    return Outcome(kind, level, t_fault, t_end, node.seen, tuple(float(v) for v in cfg["plant.k_c"]))
+    return Outcome(kind, level, t_fault, t_end, node.seen, tuple(float(v) for v in cfg["plant.k_c"]),
+                   str(cfg["watchdog.safe_mode"]))
 
 
 CASES = [
@@ -280,7 +282,7 @@ def test_watchdog_puts_the_loop_in_safe_mode_under_faults_and_recovers(
         after = [(t, c) for t, c in out.seen.status if t > safe[-1]]
         assert after == [], "the law acted again with the plant dead"
         sent = {u for t, u in out.seen.commands if t > first_safe}
-        expected = {0.0} if cfgmod.load(EXAMPLES / "example2.yaml", SETS)["watchdog.safe_mode"] == "zero" else sent
+        expected = {0.0} if out.safe_mode == "zero" else sent
         assert len(sent) == 1 and sent == expected, f"safe mode sent several commands: {sorted(sent)[:5]}"
         recovered = f"never (plant dead); safe command u = {sent.pop():.6g}"
     else:

@@ -253,6 +253,11 @@ class _ControllerHarness:
         _spin_until(self.ex, lambda: state.seq in self.commands)
         return self.commands[state.seq]
 
+    def feed(self, states: list[Any], estimates: dict[int, Any]) -> None:
+        """Step through golden-bag samples (rosbags messages), each with its estimate."""
+        for s in states:
+            self.step(_to_rclpy(s, PlantState), _to_rclpy(estimates[s.seq], EsoEstimate))
+
     def set(self, name: str, value: Any) -> tuple[bool, str]:
         pv = ParameterValue()
         if isinstance(value, list):
@@ -289,8 +294,7 @@ def test_gain_change_through_the_parameter_service_takes_effect_and_infeasible_o
     tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
 ) -> None:
     h, config, sets, states, estimates = _golden_controller(tmp_path, ros_context)
-    for s in states[:100]:
-        h.step(_to_rclpy(s, PlantState), _to_rclpy(estimates[s.seq], EsoEstimate))
+    h.feed(states[:100], estimates)
 
     ok, reason = h.set("sccdc.k", [120.0, 60.0])
     assert ok, reason
@@ -432,8 +436,7 @@ def test_hostile_messages_are_rejected_counted_and_never_reach_the_command(
     h, _config, _, states, estimates = _golden_controller(tmp_path, ros_context)
     outputs: list[float] = []
     h.probe.create_subscription(ControlCommand, "controller/command", lambda m: outputs.append(m.u), STACK_QOS)
-    for s in states[:6]:
-        h.step(_to_rclpy(s, PlantState), _to_rclpy(estimates[s.seq], EsoEstimate))
+    h.feed(states[:6], estimates)
     last = states[5]
     per_class = 1000
     sent = {"state": 0, "estimate": 0}
@@ -721,8 +724,7 @@ def test_diverging_observer_switches_the_controller_to_the_documented_fallback(
     h, config, sets, states, estimates = _golden_controller(tmp_path, ros_context)
     diags: list[Any] = []
     h.probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(m.status), STACK_QOS)
-    for s in states[:20]:
-        h.step(_to_rclpy(s, PlantState), _to_rclpy(estimates[s.seq], EsoEstimate))
+    h.feed(states[:20], estimates)
     assert not h.node.degraded  # a healthy observer: innovations ~1e-4 against a limit of 0.05 k_c
     bad = _to_rclpy(estimates[20], EsoEstimate)
     q = list(bad.q)

@@ -26,6 +26,7 @@ from std_msgs.msg import String
 
 from sccdc_controller.core.gate import InputGate, Verdict
 from sccdc_controller.core.simulate import build_plant_runtime
+from sccdc_controller.core.watchdog import WatchdogParams
 from sccdc_controller.nodes import common
 from sccdc_controller.nodes.supervisor_node import STOP_QOS, TOPIC_STOP
 from sccdc_msgs.msg import ControlCommand, PlantState
@@ -68,7 +69,7 @@ class PlantSimNode(Node):
             self.last_cmd_wall = time.monotonic()
             self.timed_out = False
             self.safe_zero = str(self.cfg["watchdog.safe_mode"]) == "zero"
-            self.cmd_timeout_s = float(self.cfg["watchdog.deadline_periods"]) * self.dt_s
+            self.cmd_timeout_s = WatchdogParams.from_config(self.cfg).deadline_s
             self.offer: PlantState | None = None
             self.last_msg: PlantState | None = None
             self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command_rt,

@@ -215,6 +215,19 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
     fig.suptitle(f"{title}: desired trajectory and tracking errors")
     save(fig, "tracking")
 
+    def finish_estimate(fig: Any, axes: Any, top: str, error: str, linthresh: float, suptitle: str,
+                        name: str) -> None:
+        """A quantity and its estimate above, the estimation error (symlog) below."""
+        axes[0].set_ylabel(top)
+        axes[0].legend(loc="upper right", fontsize=8)
+        axes[1].set_ylabel(error)
+        axes[1].set_yscale("symlog", linthresh=linthresh)
+        axes[1].set_xlabel("t [s]")
+        for ax in axes:
+            ax.grid(alpha=0.3)
+        fig.suptitle(suptitle)
+        save(fig, name)
+
     # 2. states and their estimates
     for i in range(n):
         fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
@@ -226,15 +239,8 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
             if xh is not None:
                 axes[0].plot(r.t, xh, "--", color=COLORS.get(o.law), label=f"x̂{i + 1} ({o.law.upper()})")
                 axes[1].plot(r.t, r.x[:, i] - xh, color=COLORS.get(o.law), label=o.law.upper())
-        axes[0].set_ylabel(f"x{i + 1} and estimate{units[i]}")
-        axes[0].legend(loc="upper right", fontsize=8)
-        axes[1].set_ylabel(f"error x{i + 1} - x̂{i + 1}{units[i]}")
-        axes[1].set_yscale("symlog", linthresh=1e-4)
-        axes[1].set_xlabel("t [s]")
-        for ax in axes:
-            ax.grid(alpha=0.3)
-        fig.suptitle(f"{title}: x{i + 1}, its estimate and the estimation error")
-        save(fig, f"x{i + 1}_estimate")
+        finish_estimate(fig, axes, f"x{i + 1} and estimate{units[i]}", f"error x{i + 1} - x̂{i + 1}{units[i]}",
+                        1e-4, f"{title}: x{i + 1}, its estimate and the estimation error", f"x{i + 1}_estimate")
 
     # 3. disturbances of observed channels
     channels = [ch.index for ch in ran[0].stack.bank.channels]
@@ -249,15 +255,8 @@ def figures(outcomes: Sequence[Outcome], cfg: cfgmod.Config, out: Path, title: s
                          label=f"xe_hat{ch} ({o.law.upper()})")
             axes[1].plot(r.t, r.delta[:, ch - 1] - r.xe_hat[:, ch - 1], color=COLORS.get(o.law),
                          label=o.law.upper())
-        axes[0].set_ylabel(f"Delta{ch}{rate[ch - 1]}")
-        axes[0].legend(loc="upper right", fontsize=8)
-        axes[1].set_ylabel(f"estimation error{rate[ch - 1]}")
-        axes[1].set_yscale("symlog", linthresh=1e-2)
-        axes[1].set_xlabel("t [s]")
-        for ax in axes:
-            ax.grid(alpha=0.3)
-        fig.suptitle(f"{title}: disturbance of channel {ch}, its ESO estimate and the error")
-        save(fig, f"d{ch}_estimate")
+        finish_estimate(fig, axes, f"Delta{ch}{rate[ch - 1]}", f"estimation error{rate[ch - 1]}", 1e-2,
+                        f"{title}: disturbance of channel {ch}, its ESO estimate and the error", f"d{ch}_estimate")
 
     # 4. z of SCCDC with barriers
     sc = next((o for o in ran if o.law == "sccdc"), None)

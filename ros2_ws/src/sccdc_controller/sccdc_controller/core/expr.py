@@ -435,6 +435,10 @@ class BarrierCheck:
     index: int
 
 
+#: binary operations written infix, the same in Python and C (used by both code generators)
+INFIX = {"add": "+", "mul": "*", "div": "/"}
+
+
 def _barrier(index: int, z: float, limit: float) -> BarrierCrossedError:
     return BarrierCrossedError(index=index, z=z, L=limit)
 
@@ -487,12 +491,8 @@ def generate_source(
                 expr_of[nid] = repr(node.value) if node.value >= 0 else f"({node.value!r})"
             _emit_check(lines, check_at.get(nid), expr_of[nid])
             continue
-        if node.op == "add":
-            rhs = f"{ref(node.args[0])} + {ref(node.args[1])}"
-        elif node.op == "mul":
-            rhs = f"{ref(node.args[0])} * {ref(node.args[1])}"
-        elif node.op == "div":
-            rhs = f"{ref(node.args[0])} / {ref(node.args[1])}"
+        if node.op in INFIX:
+            rhs = f"{ref(node.args[0])} {INFIX[node.op]} {ref(node.args[1])}"
         elif node.op == "powc":
             p = node.value
             base = ref(node.args[0])

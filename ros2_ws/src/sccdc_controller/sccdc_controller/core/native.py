@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
-from .expr import BarrierCheck, Graph, _barrier
+from .expr import INFIX, BarrierCheck, Graph, _barrier
 
 _C_FUNCS = {"sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "log", "sqrt": "sqrt",
             "tanh": "tanh", "atan": "atan", "abs": "fabs", "sign": "sccdc_sign"}
@@ -73,12 +73,8 @@ def generate_c(graph: Graph, outputs: Sequence[int], arg_groups: Sequence[Sequen
                             if math.isinf(v) else f"({v!r})")
         else:
             a = [expr_of[i] for i in node.args]
-            if node.op == "add":
-                rhs = f"{a[0]} + {a[1]}"
-            elif node.op == "mul":
-                rhs = f"{a[0]} * {a[1]}"
-            elif node.op == "div":
-                rhs = f"{a[0]} / {a[1]}"
+            if node.op in INFIX:
+                rhs = f"{a[0]} {INFIX[node.op]} {a[1]}"
             elif node.op == "powc":
                 rhs = f"{a[0]} * {a[0]}" if node.value == 2.0 else f"pow({a[0]}, {node.value!r})"
             else:

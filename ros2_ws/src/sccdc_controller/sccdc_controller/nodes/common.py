@@ -33,6 +33,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProf
 
 from ..core import config as cfgmod
 from ..core.errors import ConfigError
+from ..core.watchdog import WatchdogParams
 
 TOPIC_STATE = "plant/state"
 TOPIC_ESTIMATE = "eso/estimate"
@@ -62,13 +63,13 @@ def watched_qos(cfg: cfgmod.Config) -> QoSProfile:
     """
     if str(cfg["timing.mode"]) != "realtime":
         return STACK_QOS
-    deadline_s = float(cfg["watchdog.deadline_periods"]) * cfg.dt_s
+    p = WatchdogParams.from_config(cfg)
     return QoSProfile(
         history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
-        deadline=Duration(nanoseconds=round(deadline_s * 1e9)),
+        deadline=Duration(nanoseconds=round(p.deadline_s * 1e9)),
         liveliness=LivelinessPolicy.AUTOMATIC,
-        liveliness_lease_duration=Duration(nanoseconds=round(float(cfg["watchdog.lease_s"]) * 1e9)),
+        liveliness_lease_duration=Duration(nanoseconds=round(p.lease_s * 1e9)),
     )
 
 

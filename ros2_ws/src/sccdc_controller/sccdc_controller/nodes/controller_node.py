@@ -232,8 +232,6 @@ class ControllerNode(Node):
 
     def on_deadline(self, topic: str, info: Any) -> None:
         assert self.watch is not None
-        if self.watch.disarmed:
-            return
         self.watch.stale(self.now_s(), f"no {topic} sample for {1e3 * self.watch.p.deadline_s:.3g} ms "
                                        f"(deadline missed, {info.total_count} so far)")
         self.announce_watchdog()
@@ -249,7 +247,7 @@ class ControllerNode(Node):
 
     def on_liveliness(self, topic: str, info: Any) -> None:
         assert self.watch is not None
-        if info.alive_count == 0 and info.not_alive_count_change > 0 and not self.watch.disarmed:
+        if info.alive_count == 0 and info.not_alive_count_change > 0:
             self.watch.stale(self.now_s(), f"the publisher of {topic} lost liveliness "
                                            f"(silent for its {self.watch.p.lease_s:g} s lease)")
             self.announce_watchdog()
