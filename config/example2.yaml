@@ -41,7 +41,8 @@
       # real time only: the command while inputs are stale. zero, not hold: this motor
       # coasts to rest under u = 0, while a held input keeps driving it. Held for 1 s from
       # steady tracking (dt 5 ms), u took |x1| to 1.63 k_c1; u = 0 kept it at 0.15 k_c1
-      # (the delay-5 case of tests/test_faults.py shows the same on the running loop).
+      # (tests/test_simulate.py::test_holding_the_input_drives_example2_out_of_its_constraint_while_zero_lets_it_coast
+      # prints the two figures; the delay-5 case of tests/test_faults.py shows zero on the running loop).
       safe_mode: zero
     # The paper's printed SCCDC gains, b = (0.05, 0.6, 10), L = (1, 20, 25), are refused:
     #   sccdc check config/example2.yaml --set sccdc.b=[0.05,0.6,10] --set sccdc.L=[1,20,25]

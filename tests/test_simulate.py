@@ -104,3 +104,29 @@ def test_every_baseline_runs_on_both_examples() -> None:
         for law in laws:
             res = simulate(build_stack(cfg, law))
             assert res.barrier_crossed is None and np.all(np.isfinite(res.u)), (example, law)
+
+
+def test_holding_the_input_drives_example2_out_of_its_constraint_while_zero_lets_it_coast() -> None:
+    """Why Example 2 ships ``watchdog.safe_mode: zero``: 2 s of closed loop from the reference
+    (dt 5 ms, as in the fault tests), then 1 s of a held input against 1 s of u = 0."""
+    from sccdc_controller.core.simulate import build_stack
+
+    cfg = cfgmod.load(EXAMPLES / "example2.yaml", ["dt_s=0.005", "plant.x0=[0.0,1.5708,0.0]"])
+    st = build_stack(cfg)
+    x, q, dt, u = st.x0, st.q0, cfg.dt_s, 0.0
+    for k in range(400):
+        t = k * dt
+        u = st.controller.compute(t, x, q)[0]
+        xn = st.plant_step(t, x, u)
+        q = st.eso_step(x, xn, (u,), q, st.constants)
+        x = xn
+    worst = {}
+    for mode, held in (("hold", u), ("zero", 0.0)):
+        y, w = x, 0.0
+        for k in range(400, 600):
+            y = st.plant_step(k * dt, y, held)
+            w = max(w, *(abs(v) / kc for v, kc in zip(y, cfg["plant.k_c"], strict=True)))
+        worst[mode] = w
+    assert worst["hold"] > 1.0 > worst["zero"]
+    print(f"safe modes on Example 2, 1 s without the law: hold (u = {u:.4g}) worst |x_i|/k_ci "
+          f"{worst['hold']:.3f}, zero {worst['zero']:.3f}")

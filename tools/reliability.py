@@ -114,7 +114,8 @@ def main() -> int:
         "- The age check compares the plant's wall-clock stamp with the controller's clock: across real "
         "hosts it needs synchronized clocks (chrony/PTP), or `watchdog.max_age_periods: 0`.",
         "- `hold` keeps driving a plant that is not at rest: on Example 2, 1 s of a held input from steady "
-        "tracking took |x1| to 1.63 k_c1, so Example 2 ships `safe_mode: zero` (its motor coasts).",
+        "tracking took |x1| to 1.63 k_c1 (u = 0: 0.15; `pytest -s tests/test_simulate.py -k holding`), "
+        "so Example 2 ships `safe_mode: zero` (its motor coasts).",
         "- Over a cut link the controller's safe command cannot reach the plant: with `safe_mode: zero` the "
         "real-time plant applies u = 0 itself once commands stop for `watchdog.deadline_periods` (a drive's "
         "command timeout); with `hold` it keeps the last command.",

@@ -298,7 +298,8 @@ class ControllerNode(Node):
         if barriers:
             # near a barrier the BLF gain 1/(L^2 - z^2) is large and the sampled loop can
             # go unstable: resuming at |z1| close to L1 after a 1 s stale spell (dt 5 ms)
-            # sent Example 2 to |x|/k_c = 1669; resume only well inside the barriers
+            # sent Example 2 to |x|/k_c = 1669 (a fault run before this check); resume only
+            # well inside the barriers
             frac = self.recover_z_fraction
             for i, (zi, Li) in enumerate(zip(out[1:1 + len(barriers)], barriers, strict=True)):
                 if abs(zi) > frac * Li:
