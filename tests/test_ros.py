@@ -739,3 +739,65 @@ def test_diverging_observer_switches_the_controller_to_the_documented_fallback(
                                   for d in diags))
     print(f"observer health: divergence detected at sample 20, fallback FLC commanded u = {u:.6g}")
     h.close()
+
+
+# ------------------------------------------------------------------------------------
+# sccdc run ended by a signal
+# ------------------------------------------------------------------------------------
+def _children(pid: int) -> list[int]:
+    """PIDs whose parent is ``pid`` (from /proc; field 4 of stat, after the parenthesised name)."""
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_to_sccdc_run_stops_every_node_by_pid_and_keeps_the_bag(sig: str, tmp_path: Path) -> None:
+    import os
+    import signal
+    import threading
+
+    signum = int(getattr(signal, sig))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sccdc_controller.cli", "run", str(EXAMPLES / "example1.yaml"),
+         "--duration", "2", "--out", str(tmp_path)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    err: list[str] = []
+    running = threading.Event()
+
+    def pump() -> None:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            err.append(line)
+            if "running: t =" in line:  # the loop is past start-up and cycling
+                running.set()
+
+    reader = threading.Thread(target=pump, daemon=True)
+    reader.start()
+    try:
+        assert running.wait(60), "the loop did not start:\n" + "".join(err[-30:])
+        nodes = _children(proc.pid)
+        assert len(nodes) == 4, f"expected plant, ESO, controller and recorder, found PIDs {nodes}"
+        proc.send_signal(signum)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    reader.join(timeout=5)
+    text = "".join(err)
+    assert proc.returncode == 128 + signum, text[-2000:]
+    assert f"interrupted by {sig}" in text
+    alive = [pid for pid in nodes if Path(f"/proc/{pid}").exists()]
+    assert alive == [], f"node processes left behind: {alive}"
+    # the recorder was stopped, not killed: what it recorded is a readable bag
+    (bag,) = tmp_path.glob("bag-*")
+    info = bags.info(bag)
+    assert info["messages"] > 0
+    print(f"{sig} to sccdc run: rc {proc.returncode}, {len(nodes)} node PIDs gone, "
+          f"bag kept with {info['messages']} messages")

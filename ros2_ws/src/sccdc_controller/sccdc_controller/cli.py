@@ -28,6 +28,7 @@ from .core import config as cfgmod
 from .core.errors import ConfigError, SimulationError
 from .core.feasibility import check
 from .core.simulate import build_stack, metrics, save_series, simulate
+from .runner import RunError, RunInterruptedError
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -319,7 +320,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SimulationError as exc:
         print(f"simulation error: {exc}", file=sys.stderr)
         return 1
-    except RuntimeError as exc:  # RunError of `run`
+    except RunInterruptedError as exc:
+        print(f"run error: {exc}", file=sys.stderr)
+        # the shell's convention for a command ended by a signal: 128 + its number
+        return 128 + exc.signum
+    except RunError as exc:
         print(f"run error: {exc}", file=sys.stderr)
         return 1
     except ValueError as exc:  # BagError of the bag commands

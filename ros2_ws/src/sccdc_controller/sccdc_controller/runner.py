@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import signal
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -37,6 +39,50 @@ COMPOSED = ("sccdc_controller", "composed")
 
 class RunError(RuntimeError):
     """The stack could not be run to the end; the message says which process and why."""
+
+
+class RunInterruptedError(RunError):
+    """``sccdc run`` got SIGINT (Ctrl-C), SIGTERM or SIGHUP and stopped every process."""
+
+    def __init__(self, message: str, signum: int) -> None:
+        super().__init__(message)
+        self.signum = signum
+
+
+class _Signal(BaseException):
+    # BaseException, like KeyboardInterrupt: no ``except Exception`` on the way may eat it
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _signals_stop_the_stack() -> Iterator[None]:
+    """Turn SIGINT, SIGTERM and SIGHUP into ``_Signal`` while the stack runs.
+
+    The nodes run in sessions of their own (a terminal's Ctrl-C reaches only us), so
+    whatever ends ``sccdc run`` - Ctrl-C, a CI timeout's SIGTERM, a closed terminal - must
+    come through here for the nodes to be stopped by PID instead of orphaned.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    fired: list[int] = []
+
+    def handler(signum: int, _frame: Any) -> None:
+        # once only: a second Ctrl-C must not cut short the stop the first one started
+        # (which ends in SIGKILL after its grace period anyway)
+        if not fired:
+            fired.append(signum)
+            raise _Signal(signum)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def executable(package: str, name: str) -> Path:
@@ -152,6 +198,37 @@ def ros_args(config: str, sets: list[str], extra: dict[str, Any]) -> list[str]:
     return args
 
 
+def _wait_for(main: Proc, stack: Stack, start: float, duration_s: float, dt_s: float,
+              stall_s: float) -> None:
+    """Until ``main`` exits: fail on a dead peer or a stall, show progress in sim seconds."""
+    interactive = sys.stderr.isatty()
+    # without a terminal (CI logs, pipes) a line per tenth of the run instead of a live one
+    next_line_t = 0.1 * duration_s
+    last_shown = -1.0
+    while main.popen.poll() is None:
+        time.sleep(0.1)
+        for p in stack.procs:
+            if p is not main and p.popen.poll() is not None:
+                raise RunError(f"{p.name} exited with code {p.popen.returncode} before the run ended")
+        if time.monotonic() - stack.progress_wall > stall_s:
+            raise RunError(f"no progress for {stall_s:g} s at t = {stack.progress_t:g} s; "
+                           f"last output of each process:\n{stack.tails()}")
+        t = stack.progress_t
+        if t == last_shown or (not interactive and t < next_line_t):
+            continue
+        last_shown = t
+        pct = 100.0 * t / duration_s if duration_s else 100.0
+        rate = t / dt_s / max(time.monotonic() - start, 1e-9)
+        text = f"  running: t = {t:8.4f} / {duration_s:g} s ({pct:5.1f} %), {rate:,.0f} cycles/s"
+        if interactive:
+            print(f"\r{text}", end="", file=sys.stderr, flush=True)
+        elif not stack.quiet:
+            print(text, file=sys.stderr, flush=True)
+            next_line_t = (math.floor(t / duration_s * 10) + 1) * 0.1 * duration_s
+    if interactive:
+        print(file=sys.stderr)
+
+
 def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, sets: list[str],
               composed: bool, storage: str = "mcap", quiet: bool = False,
               stall_s: float = 30.0, supervisor: bool = False) -> dict[str, Any]:
@@ -172,50 +249,37 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
               f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')}", file=sys.stderr)
     stack = Stack(quiet=quiet)
     start = time.monotonic()
-    interactive = sys.stderr.isatty()
-    try:
-        if composed:
-            extra = dict(common_extra, **{"bag.path": str(bag), "bag.expect_samples": steps + 1,
-                                          "bag.storage": storage})
-            flags = ["--supervisor"] if supervisor else []
-            main = stack.start("composed", [str(executable(*COMPOSED)), *flags, *ros_args(config, sets, extra)],
-                               env)
-        else:
-            rec_extra = dict(common_extra, **{"bag.path": str(bag), "bag.expect_samples": steps + 1,
+    with _signals_stop_the_stack():
+        try:
+            if composed:
+                extra = dict(common_extra, **{"bag.path": str(bag), "bag.expect_samples": steps + 1,
                                               "bag.storage": storage})
-            main = stack.start("recorder", [str(executable(*EXECUTABLES["recorder"])),
-                                            *ros_args(config, sets, rec_extra)], env)
-            for name in ("eso", "controller", *(("supervisor",) if supervisor else ())):
-                exe = SUPERVISOR if name == "supervisor" else EXECUTABLES[name]
-                argv = [str(executable(*exe)), *ros_args(config, sets, common_extra)]
-                stack.start(name, argv, env)
-            stack.start("plant", [str(executable(*EXECUTABLES["plant"])),
-                                  *ros_args(config, sets, common_extra)], env)
-        last_shown = -1.0
-        while main.popen.poll() is None:
-            time.sleep(0.1)
-            for p in stack.procs:
-                if p is not main and p.popen.poll() is not None:
-                    raise RunError(f"{p.name} exited with code {p.popen.returncode} before the run ended")
-            if time.monotonic() - stack.progress_wall > stall_s:
-                raise RunError(f"no progress for {stall_s:g} s at t = {stack.progress_t:g} s; "
-                               f"last output of each process:\n{stack.tails()}")
-            if interactive and stack.progress_t != last_shown:
-                last_shown = stack.progress_t
-                pct = 100.0 * stack.progress_t / duration_s if duration_s else 100.0
-                rate = stack.progress_t / dt_s / max(time.monotonic() - start, 1e-9)
-                print(f"\r  running: t = {stack.progress_t:8.4f} / {duration_s:g} s ({pct:5.1f} %), "
-                      f"{rate:,.0f} cycles/s", end="", file=sys.stderr, flush=True)
-        if interactive:
-            print(file=sys.stderr)
-    except KeyboardInterrupt:
-        codes = stack.stop()
-        raise RunError(f"interrupted; stopped every process ({codes})") from None
-    except BaseException:
-        stack.stop()
-        raise
-    wall = time.monotonic() - start
-    codes = stack.stop()
+                flags = ["--supervisor"] if supervisor else []
+                main = stack.start("composed", [str(executable(*COMPOSED)), *flags,
+                                                *ros_args(config, sets, extra)], env)
+            else:
+                rec_extra = dict(common_extra, **{"bag.path": str(bag), "bag.expect_samples": steps + 1,
+                                                  "bag.storage": storage})
+                main = stack.start("recorder", [str(executable(*EXECUTABLES["recorder"])),
+                                                *ros_args(config, sets, rec_extra)], env)
+                for name in ("eso", "controller", *(("supervisor",) if supervisor else ())):
+                    exe = SUPERVISOR if name == "supervisor" else EXECUTABLES[name]
+                    argv = [str(executable(*exe)), *ros_args(config, sets, common_extra)]
+                    stack.start(name, argv, env)
+                stack.start("plant", [str(executable(*EXECUTABLES["plant"])),
+                                      *ros_args(config, sets, common_extra)], env)
+            _wait_for(main, stack, start, duration_s, dt_s, stall_s)
+            wall = time.monotonic() - start
+            codes = stack.stop()
+        except _Signal as sig:
+            codes = stack.stop()
+            name = signal.Signals(sig.signum).name
+            raise RunInterruptedError(
+                f"interrupted by {name} at t = {stack.progress_t:g} s; stopped every process by PID "
+                f"({codes}); {bag} holds what was recorded until then", sig.signum) from None
+        except BaseException:
+            stack.stop()
+            raise
     # what produced the bag, so a replay can rebuild the same nodes without the checkout
     (bag / "run.json").write_text(json.dumps({
         "config": config, "config_text": Path(config).read_text(encoding="utf-8"), "sets": sets,
