@@ -155,6 +155,18 @@ def test_run_command_prints_the_metrics_of_simulate(tmp_path: Path) -> None:
 # replay regressions on the golden bags
 # ------------------------------------------------------------------------------------
 @pytest.mark.parametrize("bag_name", ["example1_sccdc", "example2_fnrcdc"])
+def test_golden_bags_were_recorded_from_the_shipped_configs(bag_name: str, tmp_path: Path) -> None:
+    # the replay tests hold the nodes to these bags; a bag of an outdated config would hold
+    # them to a plant or gains nobody ships (regenerate with tests/data/README.md)
+    config, sets, run = _golden_config(GOLDEN / bag_name, tmp_path)
+    recorded = cfgmod.load(config, sets).params
+    shipped = cfgmod.load(ROOT / run["config"], sets).params
+    changed = {k: (recorded.get(k), shipped.get(k)) for k in set(recorded) | set(shipped)
+               if recorded.get(k) != shipped.get(k)}
+    assert changed == {}, f"{bag_name} is out of date (recorded, shipped): {changed}"
+
+
+@pytest.mark.parametrize("bag_name", ["example1_sccdc", "example2_fnrcdc"])
 def test_fresh_eso_node_reproduces_recorded_estimates(
     bag_name: str, tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
 ) -> None:

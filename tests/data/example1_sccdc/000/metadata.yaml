@@ -7,11 +7,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 20000000
-    message_count: 1006
+    message_count: 1008
     path: 000.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 1006
+  message_count: 1008
   relative_file_paths:
   - 000.mcap
   ros_distro: rosbags
@@ -51,7 +51,7 @@ rosbag2_bagfile_information:
       type: sccdc_msgs/msg/ConstraintStatus
       type_description_hash: 
         RIHS01_b312811e8eb7f0d20bf0378722d574aa3b908906762d88f396658aee66ce863b
-  - message_count: 1
+  - message_count: 3
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles: []
