@@ -38,6 +38,22 @@ def test_compare_metrics_match_the_individual_simulate_runs(tmp_path: Path) -> N
     assert [f[:5] for f in figs] == [f"fig{k:02d}" for k in range(8, 16)]
 
 
+def test_the_regenerate_command_of_a_summary_reproduces_it(tmp_path: Path) -> None:
+    import shlex
+
+    first = tmp_path / "first"
+    compare(str(EXAMPLES / "example1.yaml"), ["sccdc", "flc"], ["duration_s=0.2", "flc.k=[150,250]"], first)
+    doc = json.loads((first / "summary.json").read_text())
+    assert f"`{doc['command']}`" in (first / "summary.md").read_text()
+    argv = shlex.split(doc["command"])
+    assert argv[0] == "bin/sccdc"
+    again = tmp_path / "again"
+    argv[argv.index("--out") + 1] = str(again)
+    assert cli.main(argv[1:]) == 0
+    rerun = json.loads((again / "summary.json").read_text())
+    assert rerun["controllers"] == doc["controllers"]
+
+
 def test_compare_refuses_the_printed_sccdc_gains_with_the_reason(tmp_path: Path) -> None:
     compare(str(EXAMPLES / "example1.yaml"), ["sccdc"],
             ["sccdc.b=[3,0.1]", "sccdc.L=[0.5,50]", "eso.omega=[200,300]", "duration_s=0.1"], tmp_path)

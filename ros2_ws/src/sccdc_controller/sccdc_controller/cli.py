@@ -11,6 +11,12 @@
     separate processes plus the recorder; metrics and plots from the recorded bag.
 ``sccdc bag-info BAG`` / ``sccdc replay BAG [--topics ...] [--rate R]``
     What ``ros2 bag info`` says; republish a bag on its original topics.
+``sccdc compare CONFIG [--controllers LIST] [--ros [--composed]] [--out DIR]``
+    Every controller on one scenario: ``summary.md``/``summary.json`` and the paper's figures.
+``sccdc report BAG --out DIR``
+    The same figures and metrics from one recorded bag (needs only ``rosbags``).
+``sccdc sweep CONFIG --runs N [--seed S] [--workers W]``
+    Monte Carlo robustness study over the ``sweep.*`` ranges of the YAML.
 ``sccdc params``
     Every parameter with its type, range and description (the names ``--set`` takes).
 """
@@ -202,7 +208,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if bad:
         raise ConfigError(f"--controllers: unknown {bad}; expected a comma list of {', '.join(cfgmod.LAWS)}")
     out = Path(args.out or f"out/compare-{Path(args.config).stem}")
-    outcomes = compare(args.config, laws, args.sets, out, ros=args.ros)
+    if args.composed and not args.ros:
+        raise ConfigError("--composed needs --ros (it chooses how the ROS stack runs)")
+    outcomes = compare(args.config, laws, args.sets, out, ros=args.ros, composed=args.composed)
     print((out / "summary.md").read_text(encoding="utf-8"))
     print(f"summary.md, summary.json and fig*.png written to {out}/")
     return 0 if all(o.result is not None or o.refused for o in outcomes) else 1
@@ -291,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.add_argument("--controllers", default=",".join(cfgmod.LAWS), help="comma list (default: all)")
     p.add_argument("--ros", action="store_true", help="run each through the ROS stack, a bag per controller")
+    p.add_argument("--composed", action="store_true", help="with --ros: the nodes in one process (faster)")
     p.add_argument("--out", help="directory (default: out/compare-<config>)")
     p.set_defaults(func=cmd_compare)
     p = sub.add_parser("report", help="metrics and figures of a recorded run")

@@ -108,17 +108,21 @@ def compare(config_path: str, laws: Sequence[str], sets: Sequence[str], out: Pat
     for i, law in enumerate(laws, start=1):
         print(f"[{i}/{len(laws)}] {law}: {how} ...", file=sys.stderr, flush=True)
         outcomes.append(run_one(cfg, law, ros, out if ros else None, config_path, sets, composed))
-    write_summary(outcomes, cfg, config_path, sets, out)
+    flags = (" --ros --composed" if composed else " --ros") if ros else ""
+    command = (f"bin/sccdc compare {config_path} --controllers {','.join(laws)}{flags}"
+               + "".join(f" --set {s}" for s in sets) + f" --out {out}")
+    write_summary(outcomes, cfg, config_path, sets, out, command)
     if with_figures:
         figures(outcomes, cfg, out, Path(config_path).stem)
     return outcomes
 
 
 def write_summary(outcomes: Sequence[Outcome], cfg: cfgmod.Config, config_path: str,
-                  sets: Sequence[str], out: Path) -> dict[str, Any]:
+                  sets: Sequence[str], out: Path, command: str) -> dict[str, Any]:
+    """``summary.json`` and ``summary.md``; ``command`` is the one that regenerates them."""
     rows = [summary_row(o, cfg) for o in outcomes]
     doc = {"config": config_path, "sets": list(sets), "duration_s": cfg.duration_s, "dt_s": cfg.dt_s,
-           "controllers": rows}
+           "command": command, "controllers": rows}
     (out / "summary.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     (out / "summary.md").write_text(summary_markdown(doc), encoding="utf-8")
     return doc
@@ -129,12 +133,11 @@ def _g(v: float | None) -> str:
 
 
 def summary_markdown(doc: dict[str, Any]) -> str:
-    sets = " ".join(f"--set {s}" for s in doc["sets"])
     lines = [
         f"# Comparison on {doc['config']}",
         "",
         f"{doc['duration_s']:g} s at dt = {doc['dt_s']:g} s; steady = t >= "
-        f"{doc['duration_s'] / 2:g} s. Regenerate: `bin/sccdc compare {doc['config']} {sets}`.".replace("  ", " "),
+        f"{doc['duration_s'] / 2:g} s. Regenerate: `{doc['command']}`.",
         "",
         "| controller | steady max \\|e\\| | steady rms e | whole max \\|e\\| | whole rms e | "
         "max \\|x_i\\|/k_ci | violations | within 5 % of a bound [s] | max \\|u\\| | barrier crossed |",
@@ -311,7 +314,7 @@ def report(bag: str | Path, out: Path) -> dict[str, Any]:
     res = analysis.result_from_bag(stack, bag, 0.0)
     m = metrics(stack, res, cfg.duration_s, meta["config"], res.barrier_crossed is None)
     o = Outcome(meta["controller"], stack, res, m, None)
-    doc = write_summary([o], cfg, meta["config"], meta["sets"], out)
+    doc = write_summary([o], cfg, meta["config"], meta["sets"], out, f"bin/sccdc report {bag} --out {out}")
     (out / "metrics.json").write_text(json.dumps(m, indent=2) + "\n", encoding="utf-8")
     figures([o], cfg, out, f"{Path(meta['config']).stem} (bag {bag.name})")
     return doc
