@@ -20,7 +20,6 @@ from __future__ import annotations
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
@@ -32,12 +31,11 @@ from sccdc_controller.nodes.supervisor_node import STOP_QOS, TOPIC_STOP
 from sccdc_msgs.msg import ControlCommand, PlantState
 
 
-class PlantSimNode(Node):
+class PlantSimNode(common.ConfiguredNode):
     """ROS adapter around :class:`sccdc_controller.core.simulate.PlantRuntime`."""
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("plant_sim", **kwargs)
-        self.cfg = common.declare_config(self)
         self.rt = build_plant_runtime(self.cfg)
         self.dt_s = self.cfg.dt_s
         self.last_k = round(self.cfg.duration_s / self.dt_s)

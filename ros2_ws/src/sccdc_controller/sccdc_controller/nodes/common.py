@@ -107,27 +107,45 @@ def _plain(value: Any) -> Any:
     return value
 
 
+class ConfiguredNode(Node):
+    """A node whose parameters are the schema's, read from ``--params-file``: ``self.cfg``.
+
+    rclpy declares every given parameter at construction
+    (``automatically_declare_parameters_from_overrides``): that is how the node learns,
+    through public API only, which names were given - the constants of an example
+    (``plant.constants.*``) exist only there. :func:`declare_config` then re-declares
+    each with its descriptor.
+    """
+
+    def __init__(self, node_name: str, **kwargs: Any) -> None:
+        super().__init__(node_name, automatically_declare_parameters_from_overrides=True, **kwargs)
+        self.cfg = declare_config(self)
+
+
 def declare_config(node: Node) -> cfgmod.Config:
     """Declare the schema on ``node`` and return the validated configuration.
 
-    Raises :class:`ConfigError` naming the parameter on a missing, unknown, mistyped or
-    out-of-range value.
+    ``node`` must have been created with ``automatically_declare_parameters_from_overrides``
+    (:class:`ConfiguredNode`). Raises :class:`ConfigError` naming the parameter on a
+    missing, unknown, mistyped or out-of-range value.
     """
-    # rclpy keeps the --params-file values here until each is declared; the constant
-    # names of an example (plant.constants.*) are only known from them.
-    overrides: dict[str, Parameter] = dict(getattr(node, "_parameter_overrides", {}))
-    for name in overrides:
-        if name.startswith(_ROS_OWN) or name.startswith("qos_overrides."):
-            continue
+    given = {name: node.get_parameter(name).value for name in node.list_parameters([], 0).names
+             if not name.startswith(_ROS_OWN) and not name.startswith("qos_overrides.")}
+    for name in given:
         cfgmod.declaration(name)  # unknown names fail here, with a suggestion
     names = [p.name for p in cfgmod.SCHEMA] + sorted(
-        n for n in overrides if n.startswith((cfgmod.CONSTANT_PREFIX, cfgmod.SWEEP_CONSTANT_PREFIX))
+        n for n in given if n.startswith((cfgmod.CONSTANT_PREFIX, cfgmod.SWEEP_CONSTANT_PREFIX))
     )
     for name in names:
         decl = cfgmod.declaration(name)
         desc = _descriptor(decl, name)
         try:
-            if name in overrides or (decl.default is None and not decl.required):
+            if name in given:
+                # declared without type, range or description so far; declared again, rclpy
+                # applies the given value once more, now checked against the descriptor
+                node.undeclare_parameter(name)
+                node.declare_parameter(name, _TYPES[decl.kind], desc)
+            elif decl.default is None and not decl.required:
                 # typed but unset when optional without default (eso.xhat0 defaults to x(0))
                 node.declare_parameter(name, _TYPES[decl.kind], desc)
             elif decl.default is not None:
@@ -138,9 +156,9 @@ def declare_config(node: Node) -> cfgmod.Config:
             elif decl.required:
                 raise ConfigError(f"missing required parameter {name!r} ({decl.description})")
         except ParameterException as exc:
-            given = overrides[name].value if name in overrides else decl.default
+            value = given.get(name, decl.default)
             raise ConfigError(
-                f"{name} = {given!r}: expected {decl.kind} in {decl.range_text()} ({exc})"
+                f"{name} = {value!r}: expected {decl.kind} in {decl.range_text()} ({exc})"
             ) from None
     return cfgmod.Config(cfgmod.validate(current_values(node), f"node {node.get_name()}"),
                          f"node {node.get_name()}")
@@ -148,13 +166,9 @@ def declare_config(node: Node) -> cfgmod.Config:
 
 def current_values(node: Node) -> dict[str, Any]:
     """The node's declared schema parameters as a raw dict (for validation)."""
-    out: dict[str, Any] = {}
-    for name, param in node._parameters.items():
-        if name.startswith(_ROS_OWN) or name.startswith("qos_overrides."):
-            continue
-        if param.type_ != Parameter.Type.NOT_SET:
-            out[name] = _plain(param.value)
-    return out
+    return {name: _plain(param.value) for name, param in node.get_parameters_by_prefix("").items()
+            if not name.startswith(_ROS_OWN) and not name.startswith("qos_overrides.")
+            and param.type_ != Parameter.Type.NOT_SET}
 
 
 def on_parameter_change(

@@ -25,7 +25,6 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantState
@@ -45,12 +44,11 @@ def blf_value(b: tuple[float, ...], L: tuple[float, ...], z: list[float]) -> flo
     return sum(0.5 * bi * math.log(Li * Li / (Li * Li - zi * zi)) for bi, Li, zi in zip(b, L, z, strict=True))
 
 
-class ControllerNode(Node):
+class ControllerNode(common.ConfiguredNode):
     """ROS adapter around the core's controllers."""
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("controller", **kwargs)
-        self.cfg = common.declare_config(self)
         self.stack = build_stack(self.cfg)
         self.ctrl = self.stack.controller
         self.law = self.stack.law

@@ -14,7 +14,6 @@ can lose samples; lockstep cannot) is counted and the observer is stepped across
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 
 from sccdc_msgs.msg import ControlCommand, EsoEstimate, PlantState
 
@@ -28,12 +27,11 @@ from . import common
 MAX_GAP_PERIODS = 10_000
 
 
-class EsoNode(Node):
+class EsoNode(common.ConfiguredNode):
     """ROS adapter around :class:`sccdc_controller.core.simulate.ObserverRuntime`."""
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("eso", **kwargs)
-        self.cfg = common.declare_config(self)
         self.plant = build_plant_runtime(self.cfg)
         self.rt = build_observer_runtime(self.cfg, self.plant.plant)
         self.constants = self.plant.constants

@@ -21,7 +21,6 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
@@ -42,10 +41,9 @@ _TOPICS: tuple[tuple[str, Any], ...] = (
 _LOOP = ("/plant/state", "/eso/estimate", "/controller/command", "/controller/status")
 
 
-class RecorderNode(Node):
+class RecorderNode(common.ConfiguredNode):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("recorder", **kwargs)
-        self.cfg = common.declare_config(self)
         path = str(self.cfg["bag.path"])
         if not path:
             raise ConfigError("bag.path: the recorder needs the directory of the bag to write")

@@ -10,7 +10,6 @@ The check runs on every sample, so the trip is published in the period of the br
 
 from __future__ import annotations
 
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
@@ -25,10 +24,9 @@ STOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Reli
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-class SupervisorNode(Node):
+class SupervisorNode(common.ConfiguredNode):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("supervisor", **kwargs)
-        self.cfg = common.declare_config(self)
         self.n = self.cfg.n
         margin = float(self.cfg["supervisor.margin"])
         self.limits = tuple((1.0 - margin) * float(k) for k in self.cfg["plant.k_c"])
