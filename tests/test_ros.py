@@ -811,5 +811,6 @@ def test_a_signal_to_sccdc_run_stops_every_node_by_pid_and_keeps_the_bag(sig: st
     (bag,) = tmp_path.glob("bag-*")
     info = bags.info(bag)
     assert info["messages"] > 0
+    assert json.loads((bag / "run.json").read_text())["controller"] == "sccdc"
     print(f"{sig} to sccdc run: rc {proc.returncode}, {len(nodes)} node PIDs gone, "
           f"bag kept with {info['messages']} messages")

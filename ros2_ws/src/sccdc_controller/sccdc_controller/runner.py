@@ -247,6 +247,13 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     if not quiet:
         print(f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, discovery "
               f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')}", file=sys.stderr)
+    def describe() -> None:
+        # what produced the bag, so a replay can rebuild the same nodes without the checkout
+        (bag / "run.json").write_text(json.dumps({
+            "config": config, "config_text": Path(config).read_text(encoding="utf-8"), "sets": sets,
+            "controller": law, "duration_s": duration_s, "dt_s": dt_s, "composed": composed,
+        }, indent=2) + "\n", encoding="utf-8")
+
     stack = Stack(quiet=quiet)
     start = time.monotonic()
     with _signals_stop_the_stack():
@@ -273,6 +280,8 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
             codes = stack.stop()
         except _Signal as sig:
             codes = stack.stop()
+            if bag.is_dir():
+                describe()
             name = signal.Signals(sig.signum).name
             raise RunInterruptedError(
                 f"interrupted by {name} at t = {stack.progress_t:g} s; stopped every process by PID "
@@ -280,11 +289,7 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
         except BaseException:
             stack.stop()
             raise
-    # what produced the bag, so a replay can rebuild the same nodes without the checkout
-    (bag / "run.json").write_text(json.dumps({
-        "config": config, "config_text": Path(config).read_text(encoding="utf-8"), "sets": sets,
-        "controller": law, "duration_s": duration_s, "dt_s": dt_s, "composed": composed,
-    }, indent=2) + "\n", encoding="utf-8")
+    describe()
     bad = {k: v for k, v in codes.items() if v not in (0, -signal.SIGINT)}
     if bad:
         tail = "\n".join(stack.log[-20:])
