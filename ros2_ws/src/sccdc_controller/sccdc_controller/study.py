@@ -110,11 +110,19 @@ def compare(config_path: str, laws: Sequence[str], sets: Sequence[str], out: Pat
         outcomes.append(run_one(cfg, law, ros, out if ros else None, config_path, sets, composed))
     flags = (" --ros --composed" if composed else " --ros") if ros else ""
     command = (f"bin/sccdc compare {config_path} --controllers {','.join(laws)}{flags}"
-               + "".join(f" --set {s}" for s in sets) + f" --out {out}")
+               + "".join(f" --set {s}" for s in sets) + f" --out {_shown(out)}")
     write_summary(outcomes, cfg, config_path, sets, out, command)
     if with_figures:
         figures(outcomes, cfg, out, Path(config_path).stem)
     return outcomes
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the working directory when inside it: a command to copy."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
 
 
 def write_summary(outcomes: Sequence[Outcome], cfg: cfgmod.Config, config_path: str,
@@ -314,7 +322,8 @@ def report(bag: str | Path, out: Path) -> dict[str, Any]:
     res = analysis.result_from_bag(stack, bag, 0.0)
     m = metrics(stack, res, cfg.duration_s, meta["config"], res.barrier_crossed is None)
     o = Outcome(meta["controller"], stack, res, m, None)
-    doc = write_summary([o], cfg, meta["config"], meta["sets"], out, f"bin/sccdc report {bag} --out {out}")
+    command = f"bin/sccdc report {_shown(bag)} --out {_shown(out)}"
+    doc = write_summary([o], cfg, meta["config"], meta["sets"], out, command)
     (out / "metrics.json").write_text(json.dumps(m, indent=2) + "\n", encoding="utf-8")
     figures([o], cfg, out, f"{Path(meta['config']).stem} (bag {bag.name})")
     return doc
