@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -30,6 +31,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from ..core import config as cfgmod
 from ..core.errors import ConfigError
@@ -296,11 +298,17 @@ def spin_nodes(
 ) -> int:
     """The Jazzy ``main()`` of demo_nodes_py for one or several nodes on one executor.
 
-    Init, spin until shutdown (or ``finished(nodes)``), then let nodes with a ``drain``
-    record what is still in flight; on the way out every node's ``close()`` runs and
-    ``exit_code()`` counts. A configuration error exits 2.
+    Init, spin until SIGINT/SIGTERM (or ``finished(nodes)``), then let nodes with a
+    ``drain`` record what is still in flight; on the way out every node's ``close()`` runs
+    and ``exit_code()`` counts. A configuration error exits 2.
     """
-    rclpy.init(args=args)
+    # Our own signal handlers instead of rclpy's: rclpy's shuts the context down at once,
+    # so what close() logs could not reach /rosout ("publisher's context is invalid").
+    # Ours only ask the loop to stop; it ends between callbacks, as rclpy's does.
+    stop: list[int] = []
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda sig, _frame: stop.append(sig))
     nodes: list[Node] = []
     code = 0
     done = finished or (lambda _: False)
@@ -313,7 +321,7 @@ def spin_nodes(
         # spin_once in a loop: EventsExecutor.spin() fired no timer and ignored SIGINT and
         # SIGTERM here (rclpy 7.1.6); spin_once does both
         executor_errors = 0
-        while rclpy.ok() and not done(nodes):
+        while rclpy.ok() and not stop and not done(nodes):
             try:
                 executor.spin_once(timeout_sec=0.1)
             except RuntimeError as exc:
