@@ -16,6 +16,7 @@ are the paper's for the example, numbered from ``report.first_figure``:
 from __future__ import annotations
 
 import json
+import shlex
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -108,9 +109,9 @@ def compare(config_path: str, laws: Sequence[str], sets: Sequence[str], out: Pat
     for i, law in enumerate(laws, start=1):
         print(f"[{i}/{len(laws)}] {law}: {how} ...", file=sys.stderr, flush=True)
         outcomes.append(run_one(cfg, law, ros, out if ros else None, config_path, sets, composed))
-    flags = (" --ros --composed" if composed else " --ros") if ros else ""
-    command = (f"bin/sccdc compare {config_path} --controllers {','.join(laws)}{flags}"
-               + "".join(f" --set {s}" for s in sets) + f" --out {_shown(out)}")
+    flags = (["--ros", "--composed"] if composed else ["--ros"]) if ros else []
+    command = shlex.join(["bin/sccdc", "compare", config_path, "--controllers", ",".join(laws), *flags,
+                          *(a for s in sets for a in ("--set", s)), "--out", _shown(out)])
     write_summary(outcomes, cfg, config_path, sets, out, command)
     if with_figures:
         figures(outcomes, cfg, out, Path(config_path).stem)
@@ -120,7 +121,7 @@ def compare(config_path: str, laws: Sequence[str], sets: Sequence[str], out: Pat
 def _shown(path: Path) -> str:
     """``path`` relative to the working directory when inside it: a command to copy."""
     try:
-        return str(path.resolve().relative_to(Path.cwd()))
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
     except ValueError:
         return str(path)
 
@@ -322,7 +323,7 @@ def report(bag: str | Path, out: Path) -> dict[str, Any]:
     res = analysis.result_from_bag(stack, bag, 0.0)
     m = metrics(stack, res, cfg.duration_s, meta["config"], res.barrier_crossed is None)
     o = Outcome(meta["controller"], stack, res, m, None)
-    command = f"bin/sccdc report {_shown(bag)} --out {_shown(out)}"
+    command = shlex.join(["bin/sccdc", "report", _shown(Path(bag)), "--out", _shown(out)])
     doc = write_summary([o], cfg, meta["config"], meta["sets"], out, command)
     (out / "metrics.json").write_text(json.dumps(m, indent=2) + "\n", encoding="utf-8")
     figures([o], cfg, out, f"{Path(meta['config']).stem} (bag {bag.name})")
