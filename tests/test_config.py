@@ -10,7 +10,7 @@ from sccdc_controller.core import config as cfgmod
 from sccdc_controller.core.errors import ConfigError
 from sccdc_controller.core.simulate import build_stack
 
-from conftest import EXAMPLES, chain_params, make_config
+from conftest import EXAMPLES, ROOT, chain_params, make_config
 
 
 @pytest.mark.parametrize(
@@ -95,3 +95,12 @@ def test_every_parameter_has_a_description_and_a_range() -> None:
         assert p.description
         if p.kind in ("double", "integer", "double_array"):
             assert p.lo > float("-inf") and p.hi < float("inf"), p.name
+
+
+def test_the_parameter_reference_in_docs_is_the_schema() -> None:
+    from sccdc_controller import cli
+
+    doc = (ROOT / cli.PARAMS_DOC).read_text(encoding="utf-8")
+    assert doc == cli.params_markdown(), f"regenerate: bin/sccdc params --markdown > {cli.PARAMS_DOC}"
+    for p in cfgmod.SCHEMA:  # every declared name is documented, with its range
+        assert f"| `{p.name}` |" in doc
