@@ -279,9 +279,9 @@ class ControllerNode(common.ConfiguredNode):
         for i, (xi, kc) in enumerate(zip(x, self.k_c, strict=True)):
             if not abs(xi) < kc:
                 return f"|x{i + 1}| = {abs(xi):.6g} is not inside k_c{i + 1} = {kc:.6g}"
-        for j, k in self.innovation_pairs:
-            if abs(x[j] - est.q[k]) > self.innovation_limit[j]:
-                return f"|x{j + 1} - xh{j + 1}| = {abs(x[j] - est.q[k]):.6g} > {self.innovation_limit[j]:.6g}"
+        beyond = self.innovation_beyond_limit(st, est)
+        if beyond is not None:
+            return beyond
         t = st.seq * self.dt_s
         ctrl = self.fallback if self.degraded else self.ctrl
         try:
@@ -316,7 +316,7 @@ class ControllerNode(common.ConfiguredNode):
         st = self.state or self.acted_state
         if st is not None:
             self.publish_safe(st)
-            self.publish_diagnostics(st, [k - abs(v) for k, v in zip(self.k_c, st.x, strict=True)], text)
+            self.publish_diagnostics(st, self.margins(st), text)
 
     def on_safe_tick(self) -> None:
         """Every period in safe mode: the safe command, whether or not anything arrives."""
@@ -342,14 +342,23 @@ class ControllerNode(common.ConfiguredNode):
         model compensation and drops the estimate. The switch is latched (a restart clears
         it) and raised on /diagnostics at ERROR at once and with every later report.
         """
+        beyond = self.innovation_beyond_limit(st, est)
+        if beyond is not None:
+            self.degraded = f"observer diverging: {beyond} at sample {st.seq}; fallback law FLC"
+            self.get_logger().error(self.degraded)
+            self.publish_diagnostics(st, self.margins(st), None)
+
+    def innovation_beyond_limit(self, st: PlantState, est: EsoEstimate) -> str | None:
+        """The first innovation |x_j - xh_j| beyond ``eso.innovation_limit``, as text, or None."""
         for j, k in self.innovation_pairs:
             innovation = abs(st.x[j] - est.q[k])
             if innovation > self.innovation_limit[j]:
-                self.degraded = (f"observer diverging: |x{j + 1} - xh{j + 1}| = {innovation:.6g} > "
-                                 f"{self.innovation_limit[j]:.6g} at sample {st.seq}; fallback law FLC")
-                self.get_logger().error(self.degraded)
-                self.publish_diagnostics(st, [kc - abs(v) for kc, v in zip(self.k_c, st.x, strict=True)], None)
-                return
+                return f"|x{j + 1} - xh{j + 1}| = {innovation:.6g} > {self.innovation_limit[j]:.6g}"
+        return None
+
+    def margins(self, st: PlantState) -> list[float]:
+        """Constraint margins k_ci - |x_i| of a sample (negative: violated)."""
+        return [kc - abs(v) for kc, v in zip(self.k_c, st.x, strict=True)]
 
     def on_stop(self, msg: String) -> None:
         """Report the supervisor's stop; the law stops acting with it."""
@@ -386,7 +395,7 @@ class ControllerNode(common.ConfiguredNode):
         self.state_gate.restore(self.trusted_snapshot[0])
         self.est_gate.restore(self.trusted_snapshot[1])
         self.state = self.estimate = None
-        margins = [k - abs(v) for k, v in zip(self.k_c, st.x, strict=True)]
+        margins = self.margins(st)
         self.publish_diagnostics(st, margins, reason)
         return False
 
@@ -394,10 +403,10 @@ class ControllerNode(common.ConfiguredNode):
         self.failed = why
         self.get_logger().error(why)
         self.publish_status(st, z, feasible=False)
-        self.publish_diagnostics(st, [k - abs(v) for k, v in zip(self.k_c, st.x, strict=True)], why)
+        self.publish_diagnostics(st, self.margins(st), why)
 
     def publish_status(self, st: PlantState, z: list[float], feasible: bool, active: str = "") -> None:
-        margins = [k - abs(v) for k, v in zip(self.k_c, st.x, strict=True)]
+        margins = self.margins(st)
         msg = ConstraintStatus()
         msg.header.stamp = st.header.stamp
         msg.seq = self.out_seq
