@@ -142,6 +142,10 @@ class EsoBank:
             names.index(f"xe{i}") if self.channel(i) else None for i in range(1, self.plant.n + 1)
         )
 
+    def xh_positions(self) -> tuple[tuple[int, int], ...]:
+        """``(j, k)`` for every state estimate: ``q[k]`` is ``xh_{j+1}``, the estimate of ``x[j]``."""
+        return tuple((int(name[2:]) - 1, k) for k, name in enumerate(self.state_names) if name.startswith("xh"))
+
     def gain_vars(self) -> tuple[str, ...]:
         """Gain names the symbolic dynamics use: omega per observed channel, l and l_position."""
         names = [f"w{ch.index}" for ch in self.channels]

@@ -14,7 +14,7 @@ after the program when an output is not finite. A barrier check raises the same
 :class:`~.errors.BarrierCrossedError` at the same point of the program.
 
 The module is built with the C compiler the workspace build needs anyway (``$CC`` or
-``cc``), into the derivation cache (``$SCCDC_CACHE_DIR``, else ``~/.cache/sccdc``) under the
+``cc``), into the derivation cache (:func:`.laws.cache_dir`, subdirectory ``native``) under the
 hash of its source, so each law is compiled once per machine.
 """
 
@@ -41,8 +41,9 @@ _C_FUNCS = {"sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "log"
 
 
 def _cache_dir() -> Path:
-    base = os.environ.get("SCCDC_CACHE_DIR") or str(Path.home() / ".cache" / "sccdc")
-    return Path(base) / "native"
+    from .laws import cache_dir  # laws imports this module lazily; no cycle
+
+    return cache_dir() / "native"
 
 
 def generate_c(graph: Graph, outputs: Sequence[int], arg_groups: Sequence[Sequence[str]], module: str,

@@ -67,8 +67,10 @@ class ObserverRuntime:
 
         For a real-time gap too long to step across; the disturbance estimates are kept.
         """
-        return tuple(x[int(name[2:]) - 1] if name.startswith("xh") else v
-                     for name, v in zip(self.bank.state_names, q, strict=True))
+        out = list(q)
+        for j, k in self.bank.xh_positions():
+            out[k] = x[j]
+        return tuple(out)
 
 
 def build_observer_runtime(cfg: Config, plant: PlantModel) -> ObserverRuntime:

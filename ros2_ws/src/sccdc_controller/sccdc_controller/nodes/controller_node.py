@@ -100,8 +100,7 @@ class ControllerNode(common.ConfiguredNode):
         self.withheld = 0
         self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
         # observer health: which state each state estimate xh_j estimates, and the limits
-        self.innovation_pairs = [(int(name[2:]) - 1, k) for k, name in enumerate(self.stack.bank.state_names)
-                                 if name.startswith("xh")]
+        self.innovation_pairs = self.stack.bank.xh_positions()
         self.innovation_limit = tuple(float(v) for v in self.cfg["eso.innovation_limit"])
         self.fallback: Any = None
         self.degraded = ""
