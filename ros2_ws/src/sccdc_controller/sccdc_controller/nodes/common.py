@@ -87,6 +87,11 @@ _TYPES = {
 _ROS_OWN = ("use_sim_time", "start_type_description_service")
 
 
+def _in_schema_space(name: str) -> bool:
+    """A parameter of ours, not one rclpy declares itself or a QoS override."""
+    return not name.startswith((*_ROS_OWN, "qos_overrides."))
+
+
 def _descriptor(decl: cfgmod.Param, name: str) -> ParameterDescriptor:
     desc = ParameterDescriptor(
         name=name,
@@ -132,7 +137,7 @@ def declare_config(node: Node) -> cfgmod.Config:
     missing, unknown, mistyped or out-of-range value.
     """
     given = {name: node.get_parameter(name).value for name in node.list_parameters([], 0).names
-             if not name.startswith(_ROS_OWN) and not name.startswith("qos_overrides.")}
+             if _in_schema_space(name)}
     for name in given:
         cfgmod.declaration(name)  # unknown names fail here, with a suggestion
     names = [p.name for p in cfgmod.SCHEMA] + sorted(
@@ -169,8 +174,7 @@ def declare_config(node: Node) -> cfgmod.Config:
 def current_values(node: Node) -> dict[str, Any]:
     """The node's declared schema parameters as a raw dict (for validation)."""
     return {name: _plain(param.value) for name, param in node.get_parameters_by_prefix("").items()
-            if not name.startswith(_ROS_OWN) and not name.startswith("qos_overrides.")
-            and param.type_ != Parameter.Type.NOT_SET}
+            if _in_schema_space(name) and param.type_ != Parameter.Type.NOT_SET}
 
 
 def on_parameter_change(
