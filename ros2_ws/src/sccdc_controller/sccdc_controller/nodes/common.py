@@ -355,6 +355,11 @@ def spin_nodes(
                 closer()
             exit_code = getattr(node, "exit_code", None)
             code = code or (exit_code() if exit_code is not None else 0)
+        if stop:
+            # what close() had to say is out; after a signal, tear down in the order rclpy's
+            # own handler did (context first), which the many runs before this change used
+            rclpy.try_shutdown()
+        for node in nodes:
             if executor is not None:
                 executor.remove_node(node)  # detached first: destroying an attached node can hang
             node.destroy_node()
