@@ -86,6 +86,13 @@ def test_sweep_draws_are_reproducible_by_seed_and_mismatch_only_the_plant(tmp_pa
     rows = json.loads((tmp_path / "sweep.json").read_text())["rows"]
     again = sweep(config, sets, "sccdc", 1, 8, 1, None)
     assert again["worst"]["min_margin"] == rows[1]["min_margin"]
+    # the printed rerun command, sets included, reproduces the worst case
+    import shlex
+
+    argv = shlex.split(doc["rerun_worst"])
+    assert cli.main([*argv[1:], "--workers", "1", "--out", str(tmp_path / "rerun")]) == 0
+    rerun = json.loads((tmp_path / "rerun" / "sweep.json").read_text())
+    assert rerun["worst"]["min_margin"] == doc["worst"]["min_margin"]
     assert doc["runs"] == 3 and doc["ran"] + doc["refused"] == 3
     cfg = cfgmod.load(config, sets)
     d = draw(cfg, 8)

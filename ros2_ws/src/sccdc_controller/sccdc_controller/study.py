@@ -111,7 +111,7 @@ def compare(config_path: str, laws: Sequence[str], sets: Sequence[str], out: Pat
         outcomes.append(run_one(cfg, law, ros, out if ros else None, config_path, sets, composed))
     flags = (["--ros", "--composed"] if composed else ["--ros"]) if ros else []
     command = shlex.join(["bin/sccdc", "compare", config_path, "--controllers", ",".join(laws), *flags,
-                          *(a for s in sets for a in ("--set", s)), "--out", _shown(out)])
+                          *cfgmod.set_args(sets), "--out", _shown(out)])
     write_summary(outcomes, cfg, config_path, sets, out, command)
     if with_figures:
         figures(outcomes, cfg, out, Path(config_path).stem)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -142,8 +143,10 @@ def sweep(config_path: str, sets: list[str], law: str, runs: int, seed: int, wor
         "min_margin_percentiles": {str(p): float(np.percentile(margins, p)) for p in (0, 1, 5, 25, 50)}
         if margins.size else {},
         "worst": worst,
-        "rerun_worst": None if worst is None else
-        f"bin/sccdc sweep {config_path} --controller {law} --runs 1 --seed {worst['seed']}",
+        # with the run's --set values, or the rerun draws from other ranges
+        "rerun_worst": None if worst is None else shlex.join(
+            ["bin/sccdc", "sweep", config_path, *cfgmod.set_args(sets), "--controller", law, "--runs", "1",
+             "--seed", str(worst["seed"])]),
     }
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)

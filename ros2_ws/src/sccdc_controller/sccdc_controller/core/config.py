@@ -272,6 +272,11 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
     return flat
 
 
+def set_args(sets: Sequence[str]) -> list[str]:
+    """The ``--set NAME=VALUE`` arguments that give ``sets`` again (for a rerun command line)."""
+    return [arg for text in sets for arg in ("--set", text)]
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """``NAME=VALUE`` of ``--set``, the value parsed as YAML (``[0.1, 2]``, ``3e-4``)."""
     if "=" not in text:
