@@ -28,9 +28,8 @@ from sccdc_controller.core import config as cfgmod  # noqa: E402
 from sccdc_controller.core.eso import build_eso  # noqa: E402
 from sccdc_controller.core.laws import derive_cached  # noqa: E402
 from sccdc_controller.core.model import build_plant  # noqa: E402
-from sccdc_controller.core.simulate import build_stack, simulate  # noqa: E402
-
-from conftest import chain_params, make_config  # noqa: E402
+from sccdc_controller.core.simulate import build_loop, simulate  # noqa: E402
+from sccdc_controller.examples import chain_params, make_config  # noqa: E402
 
 
 def per_call_ns(fn: Any, args: tuple[Any, ...], repeats: int = 5, number: int = 20000) -> float:
@@ -70,12 +69,12 @@ def main() -> int:
             plant2 = build_plant(cfg)
             d2 = derive_cached(cfg, plant2, build_eso(cfg, plant2), "sccdc")
             assert d2.from_cache
-            stack = build_stack(cfg, "sccdc")
-            x, q = stack.x0, stack.q0
-            law_args = ((0.1,), x, q, stack.controller.params)
+            loop = build_loop(cfg, "sccdc")
+            x, q = loop.x0, loop.q0
+            law_args = ((0.1,), x, q, loop.law.params)
             floor = per_call_ns(floor_fn, law_args)
-            law = per_call_ns(stack.controller.fn, law_args)
-            eso = per_call_ns(stack.eso_step, (x, x, (0.0,), q, stack.constants))
+            law = per_call_ns(loop.law.fn, law_args)
+            eso = per_call_ns(loop.eso_step, (x, x, (0.0,), q, loop.constants))
             row = {"n": n, "nodes": d.node_count(), "derive_s": d.derive_s, "cached_load_s": d2.derive_s,
                    "floor_ns": floor, "eso_ns": eso, "sccdc_ns": law, "sccdc_over_floor": law / floor}
             rows["orders"].append(row)
@@ -84,8 +83,8 @@ def main() -> int:
         sims = []
         for example in ("example1", "example2"):
             cfg = cfgmod.load(ROOT / "config" / f"{example}.yaml")
-            stack = build_stack(cfg, "sccdc")
-            res = [simulate(stack) for _ in range(3)]
+            loop = build_loop(cfg, "sccdc")
+            res = [simulate(loop) for _ in range(3)]
             rate = statistics.median(r.steps / r.wall_s for r in res)
             sims.append({"example": example, "steps": res[0].steps, "steps_per_s": rate})
             print(f"offline simulator, {example} SCCDC: {rate:,.0f} controller steps/s "

@@ -10,11 +10,11 @@ Run: ``bin/sccdc-perf`` (a few minutes; writes ``docs/performance.md`` and
 3. offline simulation, Examples 1 and 2: controller steps per second against
    ``scipy.integrate.solve_ivp`` driving the same sampled-data loop, and the direct-call
    floor (plant, ESO and law replaced by trivial functions);
-4. ROS lockstep loop: ``bench/ros_bench.py`` (raw rings vs the stack, both executors);
+4. ROS lockstep loop: ``bench/ros_bench.py`` (raw rings vs the loop, both executors);
 5. real time at 1 kHz (three processes): period jitter, state-to-command latency and
    missed deadlines, from the recorded bag;
 6. sweep scaling: M = 1, 10, 100, 1000 runs of Example 1 with 1 and 2 workers;
-7. a cProfile of the composed stack: what bounds the ROS loop.
+7. a cProfile of the composed loop: what bounds the ROS loop.
 """
 
 from __future__ import annotations
@@ -46,9 +46,8 @@ from sccdc_controller.core import config as cfgmod  # noqa: E402
 from sccdc_controller.core.eso import build_eso  # noqa: E402
 from sccdc_controller.core.laws import derive_cached  # noqa: E402
 from sccdc_controller.core.model import build_plant  # noqa: E402
-from sccdc_controller.core.simulate import build_stack, simulate  # noqa: E402
-
-from conftest import chain_params, make_config  # noqa: E402
+from sccdc_controller.core.simulate import build_loop, simulate  # noqa: E402
+from sccdc_controller.examples import chain_params, make_config  # noqa: E402
 
 #: lambdify prints the expression as a tree; beyond this many tree nodes it is not tried
 TREE_LIMIT = 200_000
@@ -99,17 +98,17 @@ def per_step(orders: range) -> list[dict[str, Any]]:
         # equal, wide barriers: the point is the cost per call at a state inside them (with the
         # suite's L1 = 0.8 the coupling term's D_i / D_{i-1} puts z3 beyond L3 at x(0) for n >= 3)
         cfg = make_config(chain_params(n, **{"sccdc.L": [1e4] * n, "sccdc.b": [1e-5] * n}))
-        stack = build_stack(cfg, "sccdc")
-        d = stack.controller.derivation
-        x, q, p = stack.x0, stack.q0, stack.controller.params
+        loop = build_loop(cfg, "sccdc")
+        d = loop.law.derivation
+        x, q, p = loop.x0, loop.q0, loop.law.params
         law_args = ((0.1,), x, q, p)
         floor = per_call_ns(floor_fn, law_args)
-        ours = per_call_ns(stack.controller.fn, law_args)
-        eso = per_call_ns(stack.eso_step, (x, x, (0.0,), q, stack.constants))
+        ours = per_call_ns(loop.law.fn, law_args)
+        eso = per_call_ns(loop.eso_step, (x, x, (0.0,), q, loop.constants))
         start = time.perf_counter()
         native = d.compile("native")
         compile_s = time.perf_counter() - start
-        assert native(*law_args) == stack.controller.fn(*law_args)  # bitwise the same law
+        assert native(*law_args) == loop.law.fn(*law_args)  # bitwise the same law
         native_ns = per_call_ns(native, law_args)
         row: dict[str, Any] = {"n": n, "dag_nodes": d.node_count(), "floor_ns": floor, "sccdc_ns": ours,
                                "eso_ns": eso, "sccdc_over_floor": ours / floor, "native_ns": native_ns,
@@ -123,7 +122,7 @@ def per_step(orders: range) -> list[dict[str, Any]]:
                                  modules="math", cse=False)
             row["lambdify_build_s"] = time.perf_counter() - start
             flat = (0.1, *x, *q, *p)
-            ref = stack.controller.fn(*law_args)[0]
+            ref = loop.law.fn(*law_args)[0]
             got = lam(*flat)
             assert math.isclose(got, ref, rel_tol=1e-9, abs_tol=1e-9), (n, got, ref)  # the same law
             row["lambdified_ns"] = per_call_ns(lam, flat, number=2000 if n >= 5 else 20000)
@@ -156,26 +155,26 @@ def derivation(orders: range) -> list[dict[str, Any]]:
             d2 = derive_cached(cfg, plant2, build_eso(cfg, plant2), "sccdc")
             assert d2.from_cache
             start = time.perf_counter()
-            stack = build_stack(cfg, "sccdc")  # what a node does at start-up, cache warm
+            loop = build_loop(cfg, "sccdc")  # what a node does at start-up, cache warm
             startup = time.perf_counter() - start
-            del stack
+            del loop
         row = {"n": n, "derive_s": d.derive_s, "peak_mib": peak / 2**20, "cached_load_s": d2.derive_s,
-               "build_stack_cached_s": startup, "dag_nodes": d.node_count()}
+               "build_loop_cached_s": startup, "dag_nodes": d.node_count()}
         print(f"   n={n}: {d.derive_s:.3f} s, peak {row['peak_mib']:.1f} MiB, cached load {d2.derive_s:.3f} s, "
-              f"stack built from cache {startup:.3f} s", flush=True)
+              f"loop built from cache {startup:.3f} s", flush=True)
         rows.append(row)
     os.environ.pop("SCCDC_CACHE_DIR", None)
     return rows
 
 
-def solve_ivp_loop(stack: Any, steps: int) -> float:
+def solve_ivp_loop(loop: Any, steps: int) -> float:
     """The same sampled-data loop, the plant integrated by ``solve_ivp`` (RK45) per period."""
     from scipy.integrate import solve_ivp
 
-    dt = stack.cfg.dt_s
-    funcs, consts = stack.funcs, stack.constants
-    x, q = stack.x0, stack.q0
-    ctrl = stack.controller
+    dt = loop.cfg.dt_s
+    funcs, consts = loop.funcs, loop.constants
+    x, q = loop.x0, loop.q0
+    ctrl = loop.law
 
     def rhs(t: float, y: np.ndarray, u: float) -> list[float]:
         return list(funcs.rhs((t,), tuple(y), (u,), consts))
@@ -187,7 +186,7 @@ def solve_ivp_loop(stack: Any, steps: int) -> float:
         ctrl.advance(t, x, dt)
         sol = solve_ivp(rhs, (t, t + dt), x, args=(u,), rtol=1e-9, atol=1e-12)
         xn = tuple(float(v) for v in sol.y[:, -1])
-        q = stack.eso_step(x, xn, (u,), q, consts)
+        q = loop.eso_step(x, xn, (u,), q, consts)
         x = xn
     return steps / (time.perf_counter() - start)
 
@@ -218,13 +217,13 @@ def offline() -> list[dict[str, Any]]:
     print("3. offline simulation (controller steps per second, median of 3)")
     for example in ("example1", "example2"):
         cfg = cfgmod.load(ROOT / "config" / f"{example}.yaml")
-        stack = build_stack(cfg, "sccdc")
-        res = [simulate(stack) for _ in range(3)]
+        loop = build_loop(cfg, "sccdc")
+        res = [simulate(loop) for _ in range(3)]
         ours = statistics.median(r.steps / r.wall_s for r in res)
-        native_stack = build_stack(cfg.with_overrides(["controller.backend=native"]), "sccdc")
+        native_stack = build_loop(cfg.with_overrides(["controller.backend=native"]), "sccdc")
         native = statistics.median(r.steps / r.wall_s for r in (simulate(native_stack) for _ in range(3)))
         ivp_steps = 2000
-        ivp = statistics.median(solve_ivp_loop(build_stack(cfg, "sccdc"), ivp_steps) for _ in range(3))
+        ivp = statistics.median(solve_ivp_loop(build_loop(cfg, "sccdc"), ivp_steps) for _ in range(3))
         floor = statistics.median(floor_loop(res[0].steps, cfg.n) for _ in range(3))
         row = {"example": example, "steps": res[0].steps, "dt_s": cfg.dt_s, "sccdc_steps_per_s": ours,
                "native_steps_per_s": native,
@@ -311,10 +310,10 @@ def sweep_scaling(sizes: tuple[int, ...], duration_s: float) -> list[dict[str, A
 
 
 def profile_composed(cycles: int = 5000) -> dict[str, Any]:
-    """cProfile of the composed stack (Example 1, lockstep, recorder on): where a cycle goes."""
+    """cProfile of the composed loop (Example 1, lockstep, recorder on): where a cycle goes."""
     import pstats
 
-    print(f"7. profile of the composed stack, {cycles} cycles (cProfile)", flush=True)
+    print(f"7. profile of the composed loop, {cycles} cycles (cProfile)", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         prof, bag = Path(tmp) / "composed.prof", Path(tmp) / "bag"
         env = dict(os.environ, ROS_DOMAIN_ID="59")

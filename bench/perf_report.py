@@ -47,11 +47,11 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           f"- Target: at least 10x cheaper than the lambdified law for n >= 3 — {_verdict(tenx)} ({big_text}).",
           ""]
     L += ["## 2. Derivation of SCCDC (chain plant)", "",
-          "| n | derivation s | peak MiB | cached load s | stack from cache s | DAG nodes |",
+          "| n | derivation s | peak MiB | cached load s | loop from cache s | DAG nodes |",
           "|---|---|---|---|---|---|"]
     for r in doc["derivation"]:
         L.append(f"| {r['n']} | {r['derive_s']:.3f} | {r['peak_mib']:.1f} | {r['cached_load_s']:.3f} | "
-                 f"{r['build_stack_cached_s']:.3f} | {r['dag_nodes']} |")
+                 f"{r['build_loop_cached_s']:.3f} | {r['dag_nodes']} |")
     last = doc["derivation"][-1]
     L += ["", f"- Target: n = {last['n']} under 10 s and cached — {_verdict(last['derive_s'] < 10)} "
           f"({last['derive_s']:.2f} s; from the cache {last['cached_load_s']:.3f} s, so a node's start-up "
@@ -73,15 +73,15 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           f"{e1['native_steps_per_s'] / e1['solve_ivp_steps_per_s']:.1f}x.", ""]
     ros = doc["ros"]["results"]
     L += ["## 4. ROS lockstep loop (cycles per second; medians, Example 1)", "",
-          "| executor | raw ring, 3 proc | stack, 3 proc | stack / ring | raw ring, 1 proc | composed | "
+          "| executor | raw ring, 3 proc | loop, 3 proc | loop / ring | raw ring, 1 proc | composed | "
           "composed / 3 proc | composed / ring 1 proc |", "|---|---|---|---|---|---|---|---|"]
     for ex, r in ros.items():
         L.append(f"| {ex} | {r['ring_3proc']:.0f} | {r['stack_3proc']:.0f} | {r['stack_3proc_over_ring']:.2f} | "
                  f"{r['ring_1proc']:.0f} | {r['stack_composed']:.0f} | {r['composed_over_3proc']:.2f} | "
                  f"{r['composed_over_ring_1proc']:.2f} |")
     ev = ros["events"]
-    L += ["", f"The stack runs EventsExecutor; SingleThreadedExecutor is what a typical rclpy node gets "
-          f"(stack 3 proc: {ros['single']['stack_3proc']:.0f} vs {ev['stack_3proc']:.0f} cycles/s).", "",
+    L += ["", f"The loop runs EventsExecutor; SingleThreadedExecutor is what a typical rclpy node gets "
+          f"(loop 3 proc: {ros['single']['stack_3proc']:.0f} vs {ev['stack_3proc']:.0f} cycles/s).", "",
           f"- Target: 3 processes at least 0.8x the raw ring — {_verdict(ev['stack_3proc_over_ring'] >= 0.8)} "
           f"({ev['stack_3proc_over_ring']:.2f}x).",
           f"- Target: composed at least 5x the 3-process rate and 0.5x the 1-process ring — "

@@ -8,9 +8,10 @@ import pytest
 
 from sccdc_controller.core import config as cfgmod
 from sccdc_controller.core.errors import ConfigError
-from sccdc_controller.core.simulate import build_stack
+from sccdc_controller.core.simulate import build_loop
+from sccdc_controller.examples import chain_params, make_config
 
-from conftest import EXAMPLES, ROOT, chain_params, make_config
+from conftest import EXAMPLES, ROOT
 
 
 @pytest.mark.parametrize(
@@ -25,7 +26,7 @@ from conftest import EXAMPLES, ROOT, chain_params, make_config
         ({"plant.order": 2.5}, "plant.order = 2.5: expected an integer"),
         ({"eso.kind": ["eso2", "kalman"]}, "eso.kind[1] = 'kalman': expected one of none, eso2, eso3"),
         ({"sccdc.gain": [1.0, 1.0]}, "unknown parameter 'sccdc.gain'"),
-        ({"plant.constants.x1": 2.0}, "constant names must be identifiers other than"),
+        ({"plant.constants.x1": 2.0}, "constant names must be identifiers of at most 64 characters other than"),
         ({"controller.law": "lqr"}, "controller.law = 'lqr': expected one of sccdc"),
     ],
 )
@@ -57,7 +58,7 @@ def test_plant_expressions_are_parsed_safely_and_checked_for_strict_feedback(
 ) -> None:
     cfg = make_config(chain_params(2, **{field: text}))
     with pytest.raises(ConfigError) as err:
-        build_stack(cfg, "sccdc")
+        build_loop(cfg, "sccdc")
     assert expect in str(err.value)
 
 
@@ -69,7 +70,7 @@ def test_params_file_layout_merges_node_blocks_and_reads_yaml12_floats(tmp_path:
     path.write_text(text)
     cfg = cfgmod.load(path)
     assert cfg.dt_s == 1e-4
-    assert cfg["controller.law"] == "fnrcdc"
+    assert cfg.controller.law == "fnrcdc"
 
 
 def test_conflicting_node_blocks_are_refused(tmp_path: Path) -> None:
@@ -82,7 +83,7 @@ def test_conflicting_node_blocks_are_refused(tmp_path: Path) -> None:
 
 def test_set_overrides_by_dotted_name_with_yaml_values() -> None:
     cfg = cfgmod.load(EXAMPLES / "example1.yaml", ["sccdc.b=[0.0003,0.1]", "duration_s=2e-1"])
-    assert cfg["sccdc.b"] == (0.0003, 0.1)
+    assert cfg.sccdc.b == (0.0003, 0.1)
     assert cfg.duration_s == 0.2
     with pytest.raises(ConfigError, match=r"unknown parameter 'sccdc\.kk'; did you mean sccdc\.k"):
         cfgmod.load(EXAMPLES / "example1.yaml", ["sccdc.kk=[1,2]"])

@@ -8,8 +8,7 @@ import pytest
 from sccdc_controller.core.eso import build_eso
 from sccdc_controller.core.linalg import expm, foh_discretize, zoh_discretize
 from sccdc_controller.core.model import build_plant
-
-from conftest import make_config
+from sccdc_controller.examples import make_config
 
 
 def _single_channel(delta: str, omega: float, dt: float) -> tuple[object, object]:
@@ -99,7 +98,7 @@ def test_position_only_eso_estimates_the_velocity_channel_disturbance() -> None:
 
 
 def test_hurwitz_check_names_the_observer_parameter() -> None:
-    from conftest import chain_params
+    from sccdc_controller.examples import chain_params
 
     cfg = make_config(chain_params(2, **{"eso.l": [2.0, 1.0]}))
     bank = build_eso(cfg, build_plant(cfg))

@@ -132,27 +132,27 @@ def _spin(executor: Any, seconds: float) -> None:
         executor.spin_once(timeout_sec=0.002)
 
 
-def _start(cfg: cfgmod.Config, relay: bool, node: FaultNode, executor: Any) -> tuple[runner.Stack, runner.Proc]:
+def _start(cfg: cfgmod.Config, relay: bool, node: FaultNode, executor: Any) -> tuple[runner.ProcessGroup, runner.Proc]:
     """ESO and controller first, then the plant (which offers sample 0 until the loop answers)."""
     config = str(EXAMPLES / "example2.yaml")
-    stack = runner.Stack(quiet=True)
+    loop = runner.ProcessGroup(quiet=True)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     extra = {"lockstep.recorder": "false"}
     for name in ("eso", "controller"):
         argv = [str(runner.executable(*runner.EXECUTABLES[name])), *runner.ros_args(config, SETS, extra),
                 *(REMAP if relay else [])]
-        stack.start(name, argv, env)
+        loop.start(name, argv, env)
     if relay:
         assert node.relay is not None
         deadline = time.monotonic() + 20.0
         while node.relay.get_subscription_count() < 2:
-            assert time.monotonic() < deadline, f"ESO and controller never subscribed:\n{stack.tails()}"
+            assert time.monotonic() < deadline, f"ESO and controller never subscribed:\n{loop.tails()}"
             _spin(executor, 0.05)
     # with the relay the plant's own subscriber is the relay alone: do not wait for two
     plant_extra = {**extra, "lockstep.wait": "false" if relay else "true"}
-    plant = stack.start("plant", [str(runner.executable(*runner.EXECUTABLES["plant"])),
+    plant = loop.start("plant", [str(runner.executable(*runner.EXECUTABLES["plant"])),
                                   *runner.ros_args(config, SETS, plant_extra)], env)
-    return stack, plant
+    return loop, plant
 
 
 @dataclass
@@ -199,12 +199,12 @@ def _run_case(kind: str, level: float) -> Outcome:
     node = FaultNode(cfg, relay)
     executor = common.make_executor("events")
     executor.add_node(node)
-    stack, plant = _start(cfg, relay, node, executor)
+    loop, plant = _start(cfg, relay, node, executor)
     try:
         deadline = time.monotonic() + 30.0
         while sum(c == "sccdc" for _, c in node.seen.status) < 100 or len(node.seen.truth) < 100:
             assert time.monotonic() < deadline, (f"the loop never ran ({len(node.seen.status)} statuses, "
-                                                 f"{len(node.seen.truth)} true states seen):\n{stack.tails()}")
+                                                 f"{len(node.seen.truth)} true states seen):\n{loop.tails()}")
             _spin(executor, 0.05)
         _spin(executor, NOMINAL_S)
         t_fault = time.monotonic()
@@ -226,13 +226,13 @@ def _run_case(kind: str, level: float) -> Outcome:
             t_end = None
         _spin(executor, AFTER_S)
     finally:
-        stack.stop()
+        loop.stop()
         if os.environ.get("FAULT_DEBUG"):
-            print("\n".join(stack.log))
+            print("\n".join(loop.log))
         executor.remove_node(node)
         node.destroy_node()
-    return Outcome(kind, level, t_fault, t_end, node.seen, tuple(float(v) for v in cfg["plant.k_c"]),
-                   str(cfg["watchdog.safe_mode"]))
+    return Outcome(kind, level, t_fault, t_end, node.seen, tuple(float(v) for v in cfg.plant.k_c),
+                   cfg.watchdog.safe_mode)
 
 
 CASES = [

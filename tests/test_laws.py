@@ -11,9 +11,8 @@ from sccdc_controller.core.eso import build_eso
 from sccdc_controller.core.expr import compile_function
 from sccdc_controller.core.laws import derive, derive_cached
 from sccdc_controller.core.model import build_plant
-from sccdc_controller.core.simulate import build_stack, simulate
-
-from conftest import chain_params, make_config
+from sccdc_controller.core.simulate import build_loop, simulate
+from sccdc_controller.examples import chain_params, make_config
 
 
 @pytest.mark.parametrize("n", [2, 3, 4])
@@ -50,19 +49,19 @@ def test_exact_partials_of_every_alpha_agree_with_finite_differences(n: int) -> 
 @pytest.mark.parametrize("n", [1, 2, 3, 4])
 def test_sccdc_closed_loop_keeps_every_z_inside_its_barrier(n: int) -> None:
     cfg = make_config(chain_params(n))
-    stack = build_stack(cfg, "sccdc")
-    res = simulate(stack)
+    loop = build_loop(cfg, "sccdc")
+    res = simulate(loop)
     assert res.barrier_crossed is None
-    barriers = np.array(cfg["sccdc.L"])
+    barriers = np.array(cfg.sccdc.L)
     assert np.all(np.abs(res.z) < barriers)
-    assert np.all(np.abs(res.x) <= np.array(cfg["plant.k_c"]))
+    assert np.all(np.abs(res.x) <= np.array(cfg.plant.k_c))
     # it also tracks: the output error ends well inside the barrier L1
     assert np.max(np.abs(res.z[len(res.t) // 2:, 0])) < 0.25 * barriers[0]
 
 
 def test_barrier_crossing_ends_the_run_with_a_clear_error_and_no_nan() -> None:
     cfg = make_config(chain_params(2, **{"sccdc.L": [0.8, 0.05], "sccdc.b": [1e-5, 1e-5]}))
-    res = simulate(build_stack(cfg, "sccdc"))
+    res = simulate(build_loop(cfg, "sccdc"))
     crossed = res.barrier_crossed
     assert crossed is not None and crossed.index == 2 and crossed.t == 0.0
     assert "barrier crossed: |z2|" in str(crossed) and "t = 0 s" in str(crossed)
@@ -91,7 +90,7 @@ def test_disturbance_compensation_separates_fnrcdc_from_flc_as_remark4_says() ->
                                          "eso.omega": [40.0, 40.0]}))
     err = {}
     for law in ("fnrcdc", "flc"):
-        res = simulate(build_stack(cfg, law))
+        res = simulate(build_loop(cfg, law))
         err[law] = float(np.max(np.abs(res.z[len(res.t) // 2:, 0])))
     assert err["fnrcdc"] < 0.2 * err["flc"]
 
@@ -113,7 +112,7 @@ def test_cached_derivation_computes_the_same_law(tmp_path, monkeypatch) -> None:
 
 def test_pi_law_integrates_the_tracking_error() -> None:
     cfg = make_config(chain_params(1, **{"pi.kp": 2.0, "pi.ki": 3.0}))
-    ctrl = build_stack(cfg, "pi").controller
+    ctrl = build_loop(cfg, "pi").law
     u0 = ctrl.compute(0.0, (0.1,), ())[0]
     assert u0 == pytest.approx(2.0 * (0.0 - 0.1))
     ctrl.advance(0.0, (0.1,), 0.5)

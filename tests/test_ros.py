@@ -1,4 +1,4 @@
-"""The ROS 2 stack: lockstep equals offline, bag replay regressions, parameters, layout, bags."""
+"""The ROS 2 loop: lockstep equals offline, bag replay regressions, parameters, layout, bags."""
 
 from __future__ import annotations
 
@@ -25,9 +25,9 @@ from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 
-from sccdc_controller import bags, runner  # noqa: E402
+from sccdc_controller import analysis, bags, runner  # noqa: E402
 from sccdc_controller.core import config as cfgmod  # noqa: E402
-from sccdc_controller.core.simulate import build_stack, simulate  # noqa: E402
+from sccdc_controller.core.simulate import build_loop, simulate  # noqa: E402
 from sccdc_controller.nodes.common import STACK_QOS  # noqa: E402
 from sccdc_msgs.msg import ControlCommand, EsoEstimate, PlantState  # noqa: E402
 
@@ -119,8 +119,8 @@ def test_lockstep_over_ros_reproduces_the_offline_simulation(
     bag = tmp_path / "bag"
     info = runner.run_stack(config, law, duration, 1e-4, bag, [], composed, quiet=True)
     cfg = cfgmod.load(config, [f"duration_s={duration}"])
-    offline = simulate(build_stack(cfg, law))
-    rec = bags.load_run(bag)
+    offline = simulate(build_loop(cfg, law))
+    rec = analysis.result_from_bag(build_loop(cfg, law), bag, 0.0, run=info["run"])
     assert rec.x.shape == offline.x.shape == (info["steps"] + 1, cfg.n)
     np.testing.assert_allclose(rec.x, offline.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(rec.u, offline.u, rtol=0, atol=1e-9)
@@ -313,7 +313,7 @@ def test_gain_change_through_the_parameter_service_takes_effect_and_infeasible_o
     nxt = states[100]
     u_new = h.step(_to_rclpy(nxt, PlantState), _to_rclpy(estimates[nxt.seq], EsoEstimate))
     cfg = cfgmod.load(config, [*sets, "sccdc.k=[120.0, 60.0]"])
-    ctrl = build_stack(cfg, "sccdc").controller
+    ctrl = build_loop(cfg, "sccdc").law
     expected = ctrl.compute(nxt.seq * cfg.dt_s, tuple(nxt.x), tuple(estimates[nxt.seq].q))[0]
     assert u_new == pytest.approx(expected, rel=1e-12)
 
@@ -345,7 +345,9 @@ def test_bag_info_reports_topics_counts_and_types() -> None:
     for name, storage in (("example1_sccdc", "mcap"), ("example2_fnrcdc", "db3")):
         doc = bags.info(GOLDEN / name)
         assert doc["storage"] == [storage]
-        assert doc["topics"]["/plant/state"] == {"type": "sccdc_msgs/msg/PlantState", "count": 201}
+        assert doc["topics"]["/plant/state"] == {"type": "sccdc_msgs/msg/PlantState", "count": 201,
+                                                 "metadata_count": 201}
+        assert doc["mismatches"] == []
         assert doc["topics"]["/controller/command"]["count"] == 201
         assert doc["duration_s"] == pytest.approx(0.02)
 
@@ -391,12 +393,19 @@ def test_replay_republishes_the_bag_on_its_topics(ros_context: Callable[[Path, l
     ex = make_executor("single")
     ex.add_node(probe)
     proc = subprocess.Popen([sys.executable, "-m", "sccdc_controller.cli", "replay",
-                             str(GOLDEN / "example1_sccdc"), "--topics", "/plant/state", "--rate", "0"])
-    try:
-        _spin_until(ex, lambda: len(got) >= 201 or (proc.poll() is not None and len(got) >= 201), 30)
-    finally:
-        proc.wait(timeout=30)
-    assert got == list(range(201))
+                             str(GOLDEN / "example1_sccdc"), "--topics", "/plant/state", "--rate", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    end = time.monotonic() + 60
+    exited: float | None = None
+    while len(got) < 201 and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.01)
+        if exited is None and proc.poll() is not None:
+            exited = time.monotonic()
+        if exited is not None and time.monotonic() - exited > 2.0:
+            break  # what was in flight has arrived by now
+    out = proc.communicate(timeout=30)[0]
+    assert proc.returncode == 0, out
+    assert got == list(range(201)), (len(got), out)
     probe.destroy_node()
 
 
@@ -408,13 +417,13 @@ def test_recorder_refuses_to_overwrite_and_security_request_is_refused(tmp_path:
            "--duration", "0.01"]
     proc = subprocess.run([*cmd, "--out", str(tmp_path)], env=env, capture_output=True, text=True,
                           timeout=60, check=False)
-    assert proc.returncode == 1
+    assert proc.returncode == 2  # an environment it refuses to run in
     assert "no DDS security" in proc.stderr and "refusing to run unsecured" in proc.stderr
     existing = tmp_path / "bag"
     existing.mkdir()
     proc = subprocess.run([*cmd, "--bag", str(existing)], capture_output=True, text=True, timeout=60,
                           check=False)
-    assert proc.returncode == 2 and "never overwrites" in proc.stderr
+    assert proc.returncode == 2 and "never overwritten" in proc.stderr
 
 
 def test_deserialized_state_round_trips_through_rclpy() -> None:
@@ -523,7 +532,7 @@ def test_every_parameter_refuses_abuse_at_runtime_and_from_yaml(
     config = EXAMPLES / "example2.yaml"
     ros_context(config, ["controller.law:=sccdc"])
     h = _ControllerHarness()
-    before = {n: p.value for n, p in h.node._parameters.items()}
+    before = {n: p.value for n, p in h.node.get_parameters_by_prefix("").items()}
     attempted = refused = 0
     for decl in cfgmod.SCHEMA:
         if before.get(decl.name) is None or decl.name == "controller.law":
@@ -538,7 +547,7 @@ def test_every_parameter_refuses_abuse_at_runtime_and_from_yaml(
             attempted += 1
             refused += not ok
             assert not ok, (decl.name, label, value)
-    after = {n: p.value for n, p in h.node._parameters.items()}
+    after = {n: p.value for n, p in h.node.get_parameters_by_prefix("").items()}
     assert all(np.array_equal(np.asarray(before[n]), np.asarray(after[n])) for n in before)
     print(f"runtime parameter abuse: attempted {attempted}, refused {refused}, state unchanged")
     h.close()
@@ -591,7 +600,7 @@ def test_corrupt_bags_give_a_clear_error_naming_the_file_and_never_crash(name: s
         shutil.copytree(GOLDEN / name, bag)
         damage(bag / "000")
         try:
-            bags.load_run(bag)
+            list(bags.samples(bag))
         except bags.BagError as exc:
             errors += 1
             assert str(bag) in str(exc), (label, str(exc))
@@ -625,7 +634,7 @@ def test_forged_publisher_on_the_state_topic_is_detected_and_not_acted_on(
     latency = time.monotonic() - detect_start
     assert 1 not in h.commands  # nothing was computed from either stream
     print(f"forged publisher: detected and reported in {latency * 1e3:.1f} ms, commands withheld: "
-          f"{h.node.withheld}, commands sent for the forged sample: 0")
+          f"{h.node.sources.check_.withheld}, commands sent for the forged sample: 0")
     h.ex.remove_node(forger)
     forger.destroy_node()
     _spin_until(h.ex, lambda: h.node.state_sub.get_publisher_count() == 1)
@@ -680,23 +689,23 @@ def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_rea
     bag = tmp_path / "bag"
     extra = {"controller.law": "sccdc", "duration_s": "1.0", "lockstep.recorder": "true"}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    stack = runner.Stack(quiet=True)
-    rec = stack.start("recorder", [str(runner.executable(*runner.EXECUTABLES["recorder"])),
+    loop = runner.ProcessGroup(quiet=True)
+    rec = loop.start("recorder", [str(runner.executable(*runner.EXECUTABLES["recorder"])),
                                    *runner.ros_args(config, [], {**extra, "bag.path": str(bag),
                                                                  "bag.split_s": split_s})], env)
     for name in ("eso", "controller", "plant"):
-        stack.start(name, [str(runner.executable(*runner.EXECUTABLES[name])), *runner.ros_args(config, [], extra)],
+        loop.start(name, [str(runner.executable(*runner.EXECUTABLES[name])), *runner.ros_args(config, [], extra)],
                     env)
     try:
         end = time.monotonic() + 30
-        while stack.progress_t == 0.0:
-            assert time.monotonic() < end, "the loop did not start:\n" + "\n".join(stack.log[-30:])
+        while loop.progress_t == 0.0:
+            assert time.monotonic() < end, "the loop did not start:\n" + "\n".join(loop.log[-30:])
             time.sleep(0.05)
         time.sleep(kill_after_s)
         os.kill(rec.popen.pid, signal.SIGKILL)
         rec.popen.wait()
     finally:
-        stack.stop()
+        loop.stop()
     dirs = sorted(d for d in bag.iterdir() if d.is_dir())
     closed = [d for d in dirs if (d / "metadata.yaml").exists()]
     open_splits = [d for d in dirs if not (d / "metadata.yaml").exists()]
@@ -720,7 +729,8 @@ def test_real_time_mode_paces_the_plant_by_the_wall_clock(tmp_path: Path) -> Non
     assert states["recorded"] == states["published"] == round(duration / dt) + 1
     # a wall-clock timer of period dt: the samples take (at least nearly) their sim time
     assert audit["loop_wall_s"] >= 0.9 * duration
-    rec = bags.load_run(bag)
+    cfg = cfgmod.load(EXAMPLES / "example2.yaml", ["timing.mode=realtime", f"dt_s={dt}", f"duration_s={duration}"])
+    rec = analysis.result_from_bag(build_loop(cfg, "sccdc"), bag, 0.0)
     assert np.all(np.abs(rec.x) <= np.array([1.0, 10.0, 10.0]))
     print(f"real time at {1 / dt:g} Hz: {states['recorded']} samples in {audit['loop_wall_s']:.3f} s wall")
 
@@ -737,14 +747,14 @@ def test_diverging_observer_switches_the_controller_to_the_documented_fallback(
     diags: list[Any] = []
     h.probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(m.status), STACK_QOS)
     h.feed(states[:20], estimates)
-    assert not h.node.degraded  # a healthy observer: innovations ~1e-4 against a limit of 0.05 k_c
+    assert not h.node.core.degraded  # a healthy observer: innovations ~1e-4 against a limit of 0.05 k_c
     bad = _to_rclpy(estimates[20], EsoEstimate)
     q = list(bad.q)
     q[2] += 100.0  # xh2 far from x2: the observer diverges
     bad.q = q
     u = h.step(_to_rclpy(states[20], PlantState), bad)
     cfg = cfgmod.load(config, [*sets, "controller.law=flc"])
-    flc = build_stack(cfg, "flc").controller
+    flc = build_loop(cfg, "flc").law
     expected = flc.compute(states[20].seq * cfg.dt_s, tuple(states[20].x), tuple(q))[0]
     assert u == pytest.approx(expected, rel=1e-12)
     _spin_until(h.ex, lambda: any(d.level == DiagnosticStatus.ERROR and "observer diverging" in d.message
@@ -808,7 +818,7 @@ def test_a_signal_to_sccdc_run_stops_every_node_by_pid_and_keeps_the_bag(sig: st
     alive = [pid for pid in nodes if Path(f"/proc/{pid}").exists()]
     assert alive == [], f"node processes left behind: {alive}"
     # the recorder was stopped, not killed: what it recorded is a readable bag
-    (bag,) = tmp_path.glob("bag-*")
+    bag = tmp_path / "bag"
     info = bags.info(bag)
     assert info["messages"] > 0
     assert json.loads((bag / "run.json").read_text())["controller"] == "sccdc"

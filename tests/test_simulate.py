@@ -12,8 +12,9 @@ import pytest
 from sccdc_controller import cli
 from sccdc_controller.core import config as cfgmod
 from sccdc_controller.core.model import build_plant, compile_plant, rk4_step
+from sccdc_controller.examples import chain_params, make_config
 
-from conftest import EXAMPLES, chain_params, make_config
+from conftest import EXAMPLES
 
 
 def test_rk4_plant_converges_at_fourth_order_under_step_halving() -> None:
@@ -51,10 +52,11 @@ def test_shipped_sccdc_meets_the_papers_claims_without_violations(
                    "--json", str(out)])
     assert rc == 0
     m = json.loads(out.read_text())
-    assert set(m) == {"controller", "config", "duration_s", "dt_s", "tracking_error", "states", "z",
-                      "u_max_abs", "feasible", "barrier_crossed", "wall_s"}
-    assert set(m["tracking_error"]) == {"max_abs", "max_abs_steady", "rms_steady", "steady_from_s"}
-    assert m["feasible"] is True and m["barrier_crossed"] is None
+    assert {"controller", "config", "duration_s", "dt_s", "tracking_error", "states", "z", "u_max_abs",
+            "u_limit", "u_saturated_s", "feasible", "ok", "barrier_crossed", "diverged", "wall_s"} <= set(m)
+    assert set(m["tracking_error"]) == {"max_abs", "max_abs_steady", "rms", "rms_steady", "steady_from_s"}
+    assert m["feasible"] is True and m["ok"] is True and m["barrier_crossed"] is None
+    assert m["u_limit"] is None and m["u_saturated_s"] == 0.0  # the shipped examples are unlimited, as the paper
     assert all(s["violations"] == 0 for s in m["states"])
     assert all(z["max_abs"] < z["barrier"] for z in m["z"])
     assert m["tracking_error"]["max_abs_steady"] <= target
@@ -96,36 +98,37 @@ def test_bad_config_exits_2_with_a_message(capsys: pytest.CaptureFixture[str]) -
 
 
 def test_every_baseline_runs_on_both_examples() -> None:
-    from sccdc_controller.core.simulate import build_stack, simulate
+    from sccdc_controller.core.simulate import build_loop, simulate
 
     cases = (("example1", ("fnrcdc", "flc", "rfc")), ("example2", ("fnrcdc", "flc", "rfc", "pi")))
     for example, laws in cases:
         cfg = cfgmod.load(EXAMPLES / f"{example}.yaml", ["duration_s=1.0"])
         for law in laws:
-            res = simulate(build_stack(cfg, law))
+            res = simulate(build_loop(cfg, law))
             assert res.barrier_crossed is None and np.all(np.isfinite(res.u)), (example, law)
 
 
 def test_holding_the_input_drives_example2_out_of_its_constraint_while_zero_lets_it_coast() -> None:
     """Why Example 2 ships ``watchdog.safe_mode: zero``: 2 s of closed loop from the reference
     (dt 5 ms, as in the fault tests), then 1 s of a held input against 1 s of u = 0."""
-    from sccdc_controller.core.simulate import build_stack
+    from sccdc_controller.core.simulate import build_loop
 
     cfg = cfgmod.load(EXAMPLES / "example2.yaml", ["dt_s=0.005", "plant.x0=[0.0,1.5708,0.0]"])
-    st = build_stack(cfg)
+    st = build_loop(cfg)
     x, q, dt, u = st.x0, st.q0, cfg.dt_s, 0.0
+    step, eso = st.runtime.step, st.observers.step
     for k in range(400):
         t = k * dt
-        u = st.controller.compute(t, x, q)[0]
-        xn = st.plant_step(t, x, u)
-        q = st.eso_step(x, xn, (u,), q, st.constants)
+        u = st.law.compute(t, x, q)[0]
+        xn = step(t, x, u, dt)
+        q = eso(x, xn, (u,), q, st.constants)
         x = xn
     worst = {}
     for mode, held in (("hold", u), ("zero", 0.0)):
         y, w = x, 0.0
         for k in range(400, 600):
-            y = st.plant_step(k * dt, y, held)
-            w = max(w, *(abs(v) / kc for v, kc in zip(y, cfg["plant.k_c"], strict=True)))
+            y = step(k * dt, y, held, dt)
+            w = max(w, *(abs(v) / kc for v, kc in zip(y, cfg.plant.k_c, strict=True)))
         worst[mode] = w
     assert worst["hold"] > 1.0 > worst["zero"]
     print(f"safe modes on Example 2, 1 s without the law: hold (u = {u:.4g}) worst |x_i|/k_ci "

@@ -10,7 +10,7 @@ import pytest
 
 from sccdc_controller import cli
 from sccdc_controller.core import config as cfgmod
-from sccdc_controller.core.simulate import build_stack, simulate
+from sccdc_controller.core.simulate import build_loop, simulate
 from sccdc_controller.study import compare
 from sccdc_controller.sweep import draw, sweep
 
@@ -35,7 +35,7 @@ def test_compare_metrics_match_the_individual_simulate_runs(tmp_path: Path) -> N
             assert s_row["max_ratio"] == pytest.approx(s_m["max_abs"] / s_m["bound"], rel=1e-15)
     # the paper's Figs. 8-15 for Example 2: tracking, 3 states, 2 observed disturbances, z, states
     figs = sorted(p.name for p in tmp_path.glob("fig*.png"))
-    assert [f[:5] for f in figs] == [f"fig{k:02d}" for k in range(8, 16)]
+    assert [f[:5] for f in figs] == [f"fig{k:02d}" for k in range(8, 17)]
 
 
 def test_the_regenerate_command_of_a_summary_reproduces_it(tmp_path: Path) -> None:
@@ -71,21 +71,29 @@ def test_report_on_a_golden_bag_gives_the_offline_metrics_and_figures(tmp_path: 
     cfg_file = tmp_path / "cfg.yaml"
     cfg_file.write_text(run["config_text"])
     cfg = cfgmod.load(cfg_file, [f"duration_s={run['duration_s']!r}"])
-    res = simulate(build_stack(cfg, "sccdc"))
+    res = simulate(build_loop(cfg, "sccdc"))
     e = res.x[:, 0] - res.x1d
     steady = res.t >= cfg.duration_s / 2 - 1e-12
     assert m["tracking_error"]["max_abs_steady"] == pytest.approx(float(np.max(np.abs(e[steady]))), abs=1e-12)
     assert m["u_max_abs"] == pytest.approx(float(np.max(np.abs(res.u))), rel=1e-12)
-    assert len(list(tmp_path.glob("fig*.png"))) == 7
+    assert len(list(tmp_path.glob("fig*.png"))) == 8
+
+
+def _rows(out: Path) -> dict[int, dict]:
+    return {r["seed"]: r for r in map(json.loads, (out / "runs.jsonl").read_text().splitlines())}
 
 
 def test_sweep_draws_are_reproducible_by_seed_and_mismatch_only_the_plant(tmp_path: Path) -> None:
     config = str(EXAMPLES / "example1.yaml")
     sets = ["sweep.duration_s=0.3"]
-    doc = sweep(config, sets, "sccdc", 3, 7, 1, tmp_path)
-    rows = json.loads((tmp_path / "sweep.json").read_text())["rows"]
-    again = sweep(config, sets, "sccdc", 1, 8, 1, None)
-    assert again["worst"]["min_margin"] == rows[1]["min_margin"]
+    first = tmp_path / "first"
+    first.mkdir()
+    doc = sweep(config, sets, "sccdc", 3, 7, 1, first)
+    rows = _rows(first)
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    sweep(config, sets, "sccdc", 1, 8, 1, alone)
+    assert _rows(alone)[8] == rows[8]  # run 8 alone is run 8 of the study, to the bit
     # the printed rerun command, sets included, reproduces the worst case
     import shlex
 
@@ -102,24 +110,31 @@ def test_sweep_draws_are_reproducible_by_seed_and_mismatch_only_the_plant(tmp_pa
         if rng is not None:
             assert min(rng) <= value <= max(rng)
         else:
-            assert value == cfg.constants[name]
+            assert value == cfg.plant.constants[name]
 
 
-def test_sweep_refuses_initial_states_outside_the_feasible_set(tmp_path: Path) -> None:
+def test_sweep_refuses_initial_states_outside_the_feasible_set_naming_the_condition_and_numbers(
+        tmp_path: Path) -> None:
     # x1(0) = 0.55 puts |z1(0)| = 0.55 beyond L1 = 0.5: condition (2) fails, the run is refused
     doc = sweep(str(EXAMPLES / "example1.yaml"),
-                ["sweep.x0_lo=[0.55,20]", "sweep.x0_hi=[0.56,20]", "sweep.duration_s=0.1"], "sccdc", 2, 1, 1, None)
+                ["sweep.x0_lo=[0.55,20]", "sweep.x0_hi=[0.56,20]", "sweep.duration_s=0.1"], "sccdc", 2, 1, 1,
+                tmp_path)
     assert doc["refused"] == 2 and doc["ran"] == 0 and doc["runs_with_violations"] == 0
+    assert doc["refused_by_condition"] == {"condition (2)": 2}
+    reason = doc["refusal_examples"][0]["reason"]
+    assert "|z1(0)| = |x1(0) - x1d(0)| = 0.55" in reason and "is not < L1 = 0.5" in reason
+    assert doc["figures"] == [] and not (tmp_path / "sweep_margins.png").exists()
 
 
 def test_plant_parameter_mismatch_changes_the_plant_not_the_controller() -> None:
     cfg = cfgmod.load(EXAMPLES / "example1.yaml", ["duration_s=0.2"])
-    nominal = simulate(build_stack(cfg, "sccdc"))
-    stack = build_stack(cfg, "sccdc")
-    params = stack.controller.params
-    stack.plant_constants = tuple(2.0 * cfg.constants[c] if c == "A1" else cfg.constants[c]
-                                  for c in stack.plant.constant_names)
-    mismatched = simulate(stack)
-    assert stack.controller.params == params
-    assert np.max(np.abs(mismatched.delta[:, 0] - 2.0 * nominal.delta[:, 0])) < 1e-9
+    nominal = simulate(build_loop(cfg, "sccdc"))
+    loop = build_loop(cfg, "sccdc")
+    loop.truth_constants = tuple(2.0 * cfg.plant.constants[c] if c == "A1" else cfg.plant.constants[c]
+                                 for c in loop.plant.constant_names)
+    mismatched = simulate(loop)
+    # the true plant's d1 is doubled, the controller's model is not: the same first command
+    # (same x(0), same observer state), then a different trajectory
+    assert mismatched.u[0] == nominal.u[0]
+    np.testing.assert_allclose(mismatched.delta[:, 0], 2.0 * nominal.delta[:, 0], rtol=1e-12, atol=1e-12)
     assert np.max(np.abs(mismatched.x - nominal.x)) > 1e-6

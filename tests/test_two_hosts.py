@@ -31,9 +31,9 @@ from conftest import EXAMPLES
 
 pytest.importorskip("rclpy", reason="ROS 2 wheels not importable (run through bin/test)")
 
-from sccdc_controller import bags, runner
+from sccdc_controller import analysis, runner
 from sccdc_controller.core import config as cfgmod
-from sccdc_controller.core.simulate import build_stack, simulate
+from sccdc_controller.core.simulate import build_loop, simulate
 
 pytestmark = pytest.mark.skipif(os.geteuid() != 0 or shutil.which("ip") is None,
                                 reason="needs root and iproute2 to create network namespaces")
@@ -79,16 +79,16 @@ def hosts() -> Iterator[Hosts]:
             subprocess.run(["ip", "netns", "del", name], check=False, capture_output=True)
 
 
-def _start(h: Hosts, stack: runner.Stack, sets: list[str], extra: dict[str, str], recorder: str = "") -> None:
+def _start(h: Hosts, loop: runner.ProcessGroup, sets: list[str], extra: dict[str, str], recorder: str = "") -> None:
     config = str(EXAMPLES / "example2.yaml")
     if recorder:
         rec = {**extra, "bag.path": recorder}
-        stack.start("recorder", h.argv(1, [str(runner.executable(*runner.EXECUTABLES["recorder"])),
+        loop.start("recorder", h.argv(1, [str(runner.executable(*runner.EXECUTABLES["recorder"])),
                                            *runner.ros_args(config, sets, rec)]), h.env(1))
     for name in ("eso", "controller"):
-        stack.start(name, h.argv(1, [str(runner.executable(*runner.EXECUTABLES[name])),
+        loop.start(name, h.argv(1, [str(runner.executable(*runner.EXECUTABLES[name])),
                                      *runner.ros_args(config, sets, extra)]), h.env(1))
-    stack.start("plant", h.argv(0, [str(runner.executable(*runner.EXECUTABLES["plant"])),
+    loop.start("plant", h.argv(0, [str(runner.executable(*runner.EXECUTABLES["plant"])),
                                     *runner.ros_args(config, sets, extra)]), h.env(0))
 
 
@@ -98,20 +98,20 @@ def test_lockstep_across_two_hosts_reproduces_the_offline_simulation(hosts: Host
     sets = [f"duration_s={duration}"]
     bag = tmp_path / "bag"
     extra = {"lockstep.recorder": "true", "bag.expect_samples": str(steps + 1)}
-    stack = runner.Stack(quiet=True)
+    loop = runner.ProcessGroup(quiet=True)
     start = time.monotonic()
     try:
-        _start(hosts, stack, sets, extra, recorder=str(bag))
-        recorder = stack.procs[0]
+        _start(hosts, loop, sets, extra, recorder=str(bag))
+        recorder = loop.procs[0]
         while recorder.popen.poll() is None:
-            assert time.monotonic() - start < 120, f"no end across the hosts:\n{stack.tails()}"
+            assert time.monotonic() - start < 120, f"no end across the hosts:\n{loop.tails()}"
             time.sleep(0.1)
     finally:
-        stack.stop()
+        loop.stop()
     wall = time.monotonic() - start
-    rec = bags.load_run(bag)
     cfg = cfgmod.load(EXAMPLES / "example2.yaml", sets)
-    offline = simulate(build_stack(cfg), duration_s=duration)
+    rec = analysis.result_from_bag(build_loop(cfg), bag, 0.0)
+    offline = simulate(build_loop(cfg), duration_s=duration)
     diff = float(np.max(np.abs(rec.x - offline.x[: len(rec.x)])))
     assert len(rec.x) == steps + 1
     assert diff <= 1e-9
@@ -119,9 +119,9 @@ def test_lockstep_across_two_hosts_reproduces_the_offline_simulation(hosts: Host
           f"(start-up included), max |x_ros - x_offline| = {diff:.3g}")
 
 
-def _log_time(stack: runner.Stack, pattern: str, after: float) -> float | None:
+def _log_time(loop: runner.ProcessGroup, pattern: str, after: float) -> float | None:
     """Wall time (from the ROS log stamp) of the first line matching ``pattern`` after ``after``."""
-    for line in list(stack.log):
+    for line in list(loop.log):
         m = re.match(r"\[controller\] \[\w+\] \[(\d+\.\d+)\] \[controller\]: (.*)$", line)
         if m and float(m.group(1)) > after and re.search(pattern, m.group(2)):
             return float(m.group(1))
@@ -132,12 +132,12 @@ def test_cut_link_between_hosts_puts_the_controller_in_safe_mode_and_it_recovers
     dt = 5e-3
     sets = ["timing.mode=realtime", f"dt_s={dt}", "duration_s=600.0", "watchdog.deadline_periods=5.0",
             "watchdog.max_age_periods=3.0", "plant.x0=[0.0,1.5708,0.0]"]
-    stack = runner.Stack(quiet=True)
+    loop = runner.ProcessGroup(quiet=True)
     try:
-        _start(hosts, stack, sets, {"lockstep.recorder": "false"})
+        _start(hosts, loop, sets, {"lockstep.recorder": "false"})
         deadline = time.monotonic() + 60
-        while _log_time(stack, "every publisher matched", 0.0) is None:
-            assert time.monotonic() < deadline, f"the loop never closed across the hosts:\n{stack.tails()}"
+        while _log_time(loop, "every publisher matched", 0.0) is None:
+            assert time.monotonic() < deadline, f"the loop never closed across the hosts:\n{loop.tails()}"
             time.sleep(0.1)
         time.sleep(1.0)
         cut = time.time()
@@ -146,15 +146,15 @@ def test_cut_link_between_hosts_puts_the_controller_in_safe_mode_and_it_recovers
         _ip("-n", hosts.ns[0], "link", "set", hosts.link, "up")
         restored = time.time()
         end = time.monotonic() + 10
-        while _log_time(stack, "the law acts again", restored) is None and time.monotonic() < end:
+        while _log_time(loop, "the law acts again", restored) is None and time.monotonic() < end:
             time.sleep(0.1)
     finally:
-        stack.stop()
-    tripped = _log_time(stack, "safe mode", cut)
-    assert tripped is not None, f"no safe mode after the link was cut:\n{stack.tails()}"
-    back = _log_time(stack, "the law acts again", restored)
-    ctl = "\n".join(line for line in stack.log if line.startswith("[controller] ["))
+        loop.stop()
+    tripped = _log_time(loop, "safe mode", cut)
+    assert tripped is not None, f"no safe mode after the link was cut:\n{loop.tails()}"
+    back = _log_time(loop, "the law acts again", restored)
+    ctl = "\n".join(line for line in loop.log if line.startswith("[controller] ["))
     assert back is not None, f"no recovery after the link came back:\n{ctl[-3000:]}"
-    reason = next(line for line in stack.log if "safe mode (" in line and "[controller]" in line).split("): ", 1)[-1]
+    reason = next(line for line in loop.log if "safe mode (" in line and "[controller]" in line).split("): ", 1)[-1]
     print(f"two hosts, link cut for 1 s: safe mode {1e3 * (tripped - cut):.0f} ms after the cut ({reason}); "
           f"the law acts again {1e3 * (back - restored):.0f} ms after the link came back")

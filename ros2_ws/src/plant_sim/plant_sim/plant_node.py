@@ -1,166 +1,225 @@
-"""Plant simulator node: integrates the configured plant with the core's model and integrator.
+"""Plant simulator node: the configured plant, stepped by the core's sampled plant.
 
-Lockstep (``timing.mode: lockstep``, the default): publishes sample ``k`` (``/clock`` and
-``plant/state``), waits for the command computed from it, applies it with zero-order hold
-over one ``dt_s`` and publishes sample ``k+1``. The run is deterministic and as fast as the
-middleware allows. If no command arrives within ``lockstep.retry_s`` the current sample is
-sent again (same sequence number; downstream nodes answer repeats from their cache), which
-covers discovery races at start-up.
+Lockstep (``timing.mode: lockstep``, the default): publishes sample ``k`` (``clock`` and
+``plant/state``), waits for the command computed from it, applies it through the actuator
+with zero-order hold over one ``dt_s`` and publishes sample ``k+1``. The run is
+deterministic and as fast as the middleware allows. If no command arrives within
+``lockstep.retry_s`` the current sample is sent again (same sequence number; downstream
+nodes answer repeats from their cache), which covers discovery races at start-up.
 
 Real time (``timing.mode: realtime``): sample 0 is offered every period until the first
 command answers it (the plant does not run open-loop while the nodes discover each
 other); from then on a wall-clock timer of period ``dt_s`` integrates with the latest
-command held and publishes every sample, as a sampled real plant would. The state is
-stamped with the wall clock at sampling (``/clock`` keeps the sim time) and offers the
-watchdog's deadline and liveliness QoS (:func:`common.watched_qos`).
+command held and publishes every sample, as a sampled real plant would. The bag's time
+base is then the system clock: every stamp is wall time, and no ``clock`` is published.
+
+Commands are trusted only while ``controller/command`` has exactly the expected number of
+publishers (``gate.expected_publishers``); meanwhile the plant applies the safe command of
+``watchdog.safe_mode`` (hold the last trusted command, or zero) and reports ERROR. A stop
+on ``supervisor/stop`` is honoured only with ``supervisor.enabled`` and from exactly one
+publisher; any other stop is reported at ERROR and ignored.
 """
 
 from __future__ import annotations
 
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from sccdc_controller.core.gate import InputGate, Verdict
-from sccdc_controller.core.simulate import build_plant_runtime
-from sccdc_controller.core.watchdog import WatchdogParams
-from sccdc_controller.nodes import common
-from sccdc_controller.nodes.supervisor_node import STOP_QOS, TOPIC_STOP
+from sccdc_controller.core.gate import InputGate, Verdict, stop_verdict
+from sccdc_controller.core.metrics import QuantileSketch
+from sccdc_controller.core.plant import build_plant_runtime, sampled_plant
+from sccdc_controller.nodes import common, topics
 from sccdc_msgs.msg import ControlCommand, PlantState
 
 
-class PlantSimNode(common.ConfiguredNode):
-    """ROS adapter around :class:`sccdc_controller.core.simulate.PlantRuntime`."""
+class PlantSimNode(common.StackNode):
+    """ROS adapter around :class:`sccdc_controller.core.plant.SampledPlant`."""
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("plant_sim", **kwargs)
-        self.rt = build_plant_runtime(self.cfg)
-        self.dt_s = self.cfg.dt_s
-        self.last_k = round(self.cfg.duration_s / self.dt_s)
-        self.k = 0
-        self.x = self.rt.x0
-        self.u_applied = 0.0
-        self.cmd_gate = InputGate("controller/command", {"u": (1,)}, float(self.cfg["gate.max_abs"]))
-        self.diag_every = max(1, round(float(self.cfg["diagnostics.period_s"]) / self.dt_s))
+        cfg = self.cfg
+        self.plant = sampled_plant(cfg, build_plant_runtime(cfg))
+        self.dt_s = cfg.dt_s
+        self.last_k = cfg.steps
+        self.cmd_gate = InputGate("controller/command", {"u": (1,)}, cfg.gate.max_abs)
         self.started = False
         self.done = False
         self.last_progress_wall = time.monotonic()
-        self.mode = str(self.cfg["timing.mode"])
-        self.state_pub = self.create_publisher(PlantState, common.TOPIC_STATE, common.watched_qos(self.cfg))
-        self.clock_pub = self.create_publisher(Clock, common.TOPIC_CLOCK, common.STACK_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.STACK_QOS)
-
+        self.realtime = cfg.timing.mode == "realtime"
+        self.safe_zero = cfg.watchdog.safe_mode == "zero"
+        self.last_trusted_u = 0.0
+        self.untrusted_commands = 0
+        self.stops: list[str] = []
+        self.state_pub = self.create_publisher(PlantState, topics.STATE, common.watched_qos(cfg))
+        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, common.STACK_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.STACK_QOS)
         # state: ESO and controller (and the supervisor); clock and diagnostics: the recorder
-        watchers = 2 + (1 if self.cfg["lockstep.supervisor"] else 0)
-        self.gate = common.PeerGate(self, self.cfg, [(self.state_pub, watchers, 1), (self.clock_pub, 0, 1),
-                                                     (self.diag_pub, 0, 1)])
-        if self.mode == "lockstep":
-            self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command, common.STACK_QOS)
-            self.retry_s = float(self.cfg["lockstep.retry_s"])
-            self.timer = self.create_timer(0.01, self.on_lockstep_timer)
-        else:
+        watchers = 2 + (1 if cfg.supervisor.enabled and not self.realtime else 0)
+        expected = [(self.state_pub, watchers, 1), (self.diag_pub, 0, 1)]
+        if not self.realtime:
+            expected.append((self.clock_pub, 0, 1))
+        self.match = common.MatchGate(self, cfg, expected)
+        callback = self.on_command_rt if self.realtime else self.on_command
+        self.cmd_sub = self.create_subscription(ControlCommand, topics.COMMAND, callback, common.STACK_QOS)
+        self.sources = common.SourceGate(self, cfg, {"command": self.cmd_sub})
+        self.trusted_snapshot = self.cmd_gate.snapshot()
+        self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)
+        if self.realtime:
             self.u_latest = 0.0
-            self.latency_ns: list[int] = []
+            self.latency_ms = QuantileSketch()
+            self.jitter_ms = QuantileSketch()
             self.late = 0
+            self.commands_seen = 0
+            self.last_tick_ns: int | None = None
             self.last_cmd_wall = time.monotonic()
             self.timed_out = False
-            self.safe_zero = str(self.cfg["watchdog.safe_mode"]) == "zero"
-            self.cmd_timeout_s = WatchdogParams.from_config(self.cfg).deadline_s
+            self.cmd_timeout_s = cfg.watchdog.deadline_s
             self.offer: PlantState | None = None
-            self.last_msg: PlantState | None = None
-            self.create_subscription(ControlCommand, common.TOPIC_COMMAND, self.on_command_rt,
-                                     common.STACK_QOS)
             self.timer = self.create_timer(self.dt_s, self.on_realtime_tick)
-        self.create_subscription(String, TOPIC_STOP, self.on_stop, STOP_QOS)
-        self.get_logger().info(
-            f"plant n = {self.cfg.n}, dt = {self.dt_s:g} s, {self.last_k} steps, mode {self.mode}"
-        )
+        else:
+            self.retry_s = cfg.lockstep.retry_s
+            self.timer = self.create_timer(0.01, self.on_lockstep_timer)
+        self.get_logger().info(f"plant n = {cfg.n}, dt = {self.dt_s:g} s, {self.last_k} steps, mode "
+                               f"{cfg.timing.mode}, actuator u_max {cfg.plant.u_max}, du_max {cfg.plant.du_max}")
 
-    def publish_sample(self) -> None:
-        t = self.k * self.dt_s
-        st = common.stamp(t)
-        self.clock_pub.publish(Clock(clock=st))
+    # -- samples ------------------------------------------------------------------------
+    def now_ns(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
+
+    def publish_sample(self) -> PlantState:
+        p = self.plant
+        k = p.k
+        t = k * self.dt_s
+        st = common.stamp_of_ns(self.now_ns()) if self.realtime else common.stamp(t)
+        if not self.realtime:
+            self.clock_pub.publish(Clock(clock=st))
         msg = PlantState()
         # real time: stamped with the wall clock when sampled, as a hardware driver does, so
         # the controller's watchdog can tell a late sample from a fresh one
-        msg.header.stamp = st if self.mode == "lockstep" else self.get_clock().now().to_msg()
-        msg.seq = self.k
-        msg.x = list(self.x)
-        msg.delta = list(self.rt.delta(t, self.x))
-        msg.u_applied = self.u_applied
+        msg.header.stamp = st
+        msg.seq = k
+        msg.x = list(p.x)
+        if p.noise.active:
+            msg.x_true = list(p.x_true)
+        msg.delta = list(p.disturbance())
+        msg.u_applied = p.u_applied
         self.state_pub.publish(msg)
-        self.last_msg = msg
-        if self.k % self.diag_every == 0:
-            level, text = common.gate_level(self.cmd_gate)
-            values = {**{f"command_{k}": v for k, v in self.cmd_gate.counters.as_dict().items()}, "sample": self.k}
-            self.diag_pub.publish(common.diagnostic("plant_sim", level, text, values, st))
+        if k % self.cfg.diagnostics.every == 0:
+            self.publish_diagnostics(st)
+        return msg
+
+    def publish_diagnostics(self, st: object) -> None:
+        level, text = common.gate_level(self.cmd_gate)
+        if self.sources.reason:
+            level, text = DiagnosticStatus.ERROR, self.sources.reason + "; applying the safe command"
+        values = {**common.gate_values(command=self.cmd_gate), "sample": self.plant.k,
+                  "untrusted_commands": self.untrusted_commands, "stops": len(self.stops)}
+        if self.realtime:
+            values.update(self.realtime_stats())
+        self.diag_pub.publish(common.diagnostic("plant_sim", level, text, values, st))  # type: ignore[arg-type]
+
+    def safe_u(self) -> float:
+        return 0.0 if self.safe_zero else self.last_trusted_u
+
+    def commands_trusted(self) -> bool:
+        if self.sources.trusted(time.monotonic()):
+            return True
+        self.untrusted_commands += 1
+        self.cmd_gate.restore(self.trusted_snapshot)
+        return False
 
     def on_stop(self, msg: String) -> None:
-        """The supervisor's latched stop: advance no further, hold the state."""
-        if not self.done:
-            self.done = True
-            self.get_logger().error(f"stopped at sample {self.k} by {msg.data}")
+        verdict = stop_verdict(self.cfg.supervisor.enabled, self.stop_sub.get_publisher_count())
+        text = f"{msg.data[:500]} ({verdict})"
+        if text in self.stops:
+            return
+        self.stops.append(text)
+        if verdict == "honoured":
+            if not self.done:
+                self.done = True
+                self.get_logger().error(f"stopped at sample {self.plant.k} by {msg.data[:500]}")
+        else:
+            self.get_logger().error(f"stop on supervisor/stop {verdict}: {msg.data[:500]!r}")
+        self.publish_diagnostics(common.stamp(self.plant.t_s))
 
     # -- lockstep -----------------------------------------------------------------------
     def on_lockstep_timer(self) -> None:
         now = time.monotonic()
         if not self.started:
-            if self.gate.check():
+            if self.match.check():
                 self.started = True
                 self.last_progress_wall = now
                 self.publish_sample()
             return
         if not self.done and now - self.last_progress_wall > self.retry_s:
-            self.get_logger().warning(f"no command for sample {self.k} within {self.retry_s:g} s; re-sending")
+            self.get_logger().warning(f"no command for sample {self.plant.k} within {self.retry_s:g} s; re-sending")
             self.last_progress_wall = now
             self.publish_sample()
 
     def on_command(self, msg: ControlCommand) -> None:
+        if self.done or not self.started:
+            return
+        if not self.commands_trusted():
+            # a second command source: advance on the safe command, never on either stream
+            if msg.state_seq == self.plant.k:
+                self.step(self.safe_u())
+            return
         verdict = self.cmd_gate.check(msg.seq, common.stamp_ns(msg), {"u": (msg.u,)})
         if verdict is Verdict.REJECT:
             self.get_logger().error(f"rejected {self.cmd_gate.last_reason}", throttle_duration_sec=1.0)
             return
-        if verdict is Verdict.REPEAT or msg.state_seq != self.k or self.done or not self.started:
+        if verdict is Verdict.REPEAT or msg.state_seq != self.plant.k:
             return  # an answer to a repeated sample, already applied
-        u = msg.u
-        if self.k >= self.last_k:
+        self.trusted_snapshot = self.cmd_gate.snapshot()
+        self.last_trusted_u = msg.u
+        self.step(msg.u)
+
+    def step(self, u: float) -> None:
+        if self.plant.k >= self.last_k:
             self.done = True
-            self.get_logger().info(f"run complete: {self.k} steps, t = {self.k * self.dt_s:g} s")
+            self.get_logger().info(f"run complete: {self.plant.k} steps, t = {self.plant.t_s:g} s")
             return
-        self.x = self.rt.step(self.k * self.dt_s, self.x, u)
-        self.u_applied = u
-        self.k += 1
+        self.plant.advance(u)
         self.last_progress_wall = time.monotonic()
         self.publish_sample()
 
     # -- real time ----------------------------------------------------------------------
     def on_command_rt(self, msg: ControlCommand) -> None:
-        if self.cmd_gate.check(msg.seq, common.stamp_ns(msg), {"u": (msg.u,)}) is Verdict.NEW:
-            if self.started:
-                # sample-to-command latency on the plant's own clock (the stamp is its own)
-                self.latency_ns.append(self.get_clock().now().nanoseconds - common.stamp_ns(msg))
-                self.late += msg.state_seq < self.k  # after the next sample was taken: a period late
-            self.u_latest = msg.u
-            self.started = True
-            self.last_cmd_wall = time.monotonic()
-            if self.timed_out:
-                self.timed_out = False
-                self.get_logger().warning(f"commands back at sample {self.k}")
+        if not self.commands_trusted():
+            return
+        if self.cmd_gate.check(msg.seq, common.stamp_ns(msg), {"u": (msg.u,)}) is not Verdict.NEW:
+            return
+        self.trusted_snapshot = self.cmd_gate.snapshot()
+        if self.started:
+            # sample-to-command latency on the plant's own clock (the stamp is its own)
+            self.latency_ms.add((self.now_ns() - common.stamp_ns(msg)) / 1e6)
+            self.commands_seen += 1
+            self.late += msg.state_seq < self.plant.k  # after the next sample was taken: a period late
+        self.u_latest = self.last_trusted_u = msg.u
+        self.started = True
+        self.last_cmd_wall = time.monotonic()
+        if self.timed_out:
+            self.timed_out = False
+            self.get_logger().warning(f"commands back at sample {self.plant.k}")
 
     def actuator_input(self) -> float:
-        """The latest command, or zero once commands stop coming (a drive's command timeout).
+        """The latest command, or the safe one (untrusted source, or a drive's command timeout).
 
         The controller's safe mode cannot reach the plant over a cut link, so with
         ``watchdog.safe_mode: zero`` the actuator side applies it itself after the same
         deadline; with ``hold`` it keeps the last command, which is what hold means.
         """
+        if not self.sources.trusted(time.monotonic()):
+            self.untrusted_commands += 1
+            return self.safe_u()
         if self.safe_zero and time.monotonic() - self.last_cmd_wall > self.cmd_timeout_s:
             if not self.timed_out:
                 self.timed_out = True
-                self.get_logger().error(f"no command for {1e3 * self.cmd_timeout_s:.3g} ms at sample {self.k}: "
-                                        "actuator timeout, u = 0")
+                self.get_logger().error(f"no command for {1e3 * self.cmd_timeout_s:.3g} ms at sample "
+                                        f"{self.plant.k}: actuator timeout, u = 0")
             return 0.0
         return self.u_latest
 
@@ -172,24 +231,39 @@ class PlantSimNode(common.ConfiguredNode):
             # plant does not run open-loop while the nodes still discover each other (3 s
             # here at times); every period, so the watchdog's deadline holds, and the same
             # message each time, so the receivers see a repeat, not a second sample 0
-            if self.gate.check():
+            if self.match.check():
                 if self.offer is None:
-                    self.publish_sample()
-                    self.offer = self.last_msg
+                    self.offer = self.publish_sample()
                 else:
                     self.state_pub.publish(self.offer)
             return
-        u = self.actuator_input()
-        self.x = self.rt.step(self.k * self.dt_s, self.x, u)
-        self.u_applied = u
-        self.k += 1
-        self.publish_sample()
-        if self.k >= self.last_k:
+        self.plant.advance(self.actuator_input())
+        msg = self.publish_sample()
+        now = common.stamp_ns(msg)
+        if self.last_tick_ns is not None:
+            self.jitter_ms.add(abs((now - self.last_tick_ns) / 1e6 - 1e3 * self.dt_s))
+        self.last_tick_ns = now
+        if self.plant.k >= self.last_k:
             self.done = True
-            lat = sorted(self.latency_ns)
-            stats = (f"latency p50 {lat[len(lat) // 2] / 1e6:.3f} ms, p99 {lat[int(0.99 * (len(lat) - 1))] / 1e6:.3f} "
-                     f"ms, max {lat[-1] / 1e6:.3f} ms over {len(lat)} commands" if lat else "no commands")
-            self.get_logger().info(f"run complete: {self.k} steps; {stats}; {self.late} commands late")
+            self.publish_diagnostics(msg.header.stamp)
+            s = self.realtime_stats()
+            self.get_logger().info(
+                f"run complete: {self.plant.k} steps; latency p50 {s['latency_p50_ms']:.3f} ms, p99 "
+                f"{s['latency_p99_ms']:.3f} ms over {s['commands']} commands; {s['late']} commands late")
+
+    def realtime_stats(self) -> dict[str, float]:
+        return {"cycles": self.plant.k, "commands": self.commands_seen, "late": self.late,
+                "latency_p50_ms": self.latency_ms.quantile(0.5), "latency_p99_ms": self.latency_ms.quantile(0.99),
+                "latency_max_ms": self.latency_ms.max, "jitter_p50_ms": self.jitter_ms.quantile(0.5),
+                "jitter_p99_ms": self.jitter_ms.quantile(0.99), "jitter_max_ms": self.jitter_ms.max}
+
+    def close(self) -> None:
+        if self.untrusted_commands or self.stops:
+            self.get_logger().error(f"plant: {self.untrusted_commands} commands from untrusted sources replaced by "
+                                    f"the safe command; stops seen: {self.stops}")
+
+    def exit_code(self) -> int:
+        return 1 if self.untrusted_commands or any("ignored" in s for s in self.stops) else 0
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,26 +1,34 @@
-"""Bags of the stack: standard rosbag2 directories written and read with ``rosbags``.
+"""Bags of the stack: standard rosbag2 directories, read with ``rosbags``.
 
-A recording is a directory of splits, each a complete rosbag2 bag (``metadata.yaml`` plus
-one ``.mcap`` or ``.db3`` file) that ``ros2 bag info``/``play`` read elsewhere::
+A recording is one rosbag2 bag directory whose top-level ``metadata.yaml`` lists every
+closed split by relative path, and each split is a complete bag of its own::
 
-    BAG/000/metadata.yaml, BAG/000/000_0.mcap
+    BAG/metadata.yaml            every closed split: 000/000.mcap, 001/001.mcap, ...
+    BAG/000/metadata.yaml, BAG/000/000.mcap
     BAG/001/...
-    BAG/recording.json     written at the end: counts and the sequence-number check
+    BAG/recording.json           written at the end: counts, sources, the sequence audit
+    BAG/run.json                 the config that produced it
 
-Splits bound what a killed recorder loses to the split being written (``rosbags`` keeps
-a split's data in memory until it is closed). Every connection embeds its message
-definition, so any rosbag2 reader decodes our messages without our build. A path that
-holds ``metadata.yaml`` itself is read as a single bag.
+Splits bound what a killed recorder loses to the split being written. Bags written before
+the top-level listing existed (a directory of split directories) and single bags (a
+directory holding ``metadata.yaml`` and one storage file) are read too.
+
+Nothing here trusts a bag: counts are taken from the storage, not from
+``metadata.yaml``; a message type must be one our packages provide, with the definition
+hash of the installed package; damaged files raise :class:`BagError` naming the split.
 """
 
 from __future__ import annotations
 
+import json
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from .core.config import load_yaml, read_text_file
+from .core.errors import BagError, ConfigError
 
 SCCDC_TYPES = ("PlantState", "EsoEstimate", "ControlCommand", "ConstraintStatus")
 TYPE_OF_TOPIC = {
@@ -30,23 +38,44 @@ TYPE_OF_TOPIC = {
     "/controller/status": "sccdc_msgs/msg/ConstraintStatus",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/clock": "rosgraph_msgs/msg/Clock",
+    "/supervisor/stop": "std_msgs/msg/String",
 }
+#: every message type a bag of ours may hold; replay publishes these only
+KNOWN_TYPES = frozenset({*TYPE_OF_TOPIC.values(), "sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray"})
+LOOP_TOPICS = ("/plant/state", "/eso/estimate", "/controller/command", "/controller/status")
+_STORAGE_SUFFIXES = (".mcap", ".db3")
+#: the largest metadata.yaml / run.json / recording.json read
+_MAX_META_BYTES = 4 << 20
 
 
-class BagError(ValueError):
-    """A bag cannot be read; the message names the file."""
+def _share(package: str) -> Path:
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        return Path(get_package_share_directory(package))
+    except PackageNotFoundError:
+        raise BagError(f"{package} is not installed (run bin/bootstrap); cannot handle its messages") from None
 
 
 def msg_definitions() -> dict[str, str]:
     """``{type name: .msg text}`` of sccdc_msgs, from the installed package share."""
-    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-
-    try:
-        share = Path(get_package_share_directory("sccdc_msgs"))
-    except PackageNotFoundError:
-        raise BagError("sccdc_msgs is not installed (run bin/bootstrap); cannot write bags") from None
+    share = _share("sccdc_msgs")
     return {f"sccdc_msgs/msg/{name}": (share / "msg" / f"{name}.msg").read_text(encoding="utf-8")
             for name in SCCDC_TYPES}
+
+
+def type_hash(msgtype: str) -> str:
+    """The RIHS01 hash rosidl generated for ``msgtype`` (from the installed type description)."""
+    pkg, kind, name = msgtype.split("/")
+    path = _share(pkg) / kind / f"{name}.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise BagError(f"{path}: the type description of {msgtype} cannot be read: {exc}") from None
+    for entry in doc.get("type_hashes", []):
+        if entry.get("type_name") == f"{pkg}/{kind}/{name}":
+            return str(entry["hash_string"])
+    raise BagError(f"{path}: no type hash for {msgtype}")
 
 
 def writer_typestore() -> Any:
@@ -61,13 +90,46 @@ def writer_typestore() -> Any:
     return store
 
 
+# ------------------------------------------------------------------------------------
+# layout
+# ------------------------------------------------------------------------------------
+def read_metadata(path: Path) -> dict[str, Any]:
+    """``rosbag2_bagfile_information`` of a ``metadata.yaml``, with a clear error when damaged."""
+    try:
+        doc = load_yaml(read_text_file(path, "bag metadata file", _MAX_META_BYTES), str(path))
+    except ConfigError as exc:
+        raise BagError(str(exc)) from None
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        raise BagError(f"{path}: not a rosbag2 metadata file (no rosbag2_bagfile_information)")
+    return info
+
+
 def splits(path: str | Path) -> list[Path]:
-    """The rosbag2 directories of a recording, in order."""
+    """The split directories of a recording, in order (each a complete rosbag2 bag)."""
     p = Path(path)
     if not p.exists():
         raise BagError(f"{p}: no such bag")
-    if (p / "metadata.yaml").exists():
-        return [p]
+    if not p.is_dir():
+        raise BagError(f"{p}: not a bag directory (a rosbag2 bag is a directory holding metadata.yaml)")
+    top = p / "metadata.yaml"
+    if top.exists():
+        files = read_metadata(top).get("relative_file_paths")
+        if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+            raise BagError(f"{top}: relative_file_paths is not a list of paths")
+        nested = [f for f in files if "/" in f]
+        if not nested:
+            return [p]  # a single rosbag2 bag
+        out = []
+        for f in files:
+            rel = Path(f)
+            if rel.is_absolute() or ".." in rel.parts or len(rel.parts) != 2:
+                raise BagError(f"{top}: {f!r} is not a split of this bag (expected NNN/NNN.mcap)")
+            split = p / rel.parts[0]
+            if not (split / "metadata.yaml").exists():
+                raise BagError(f"{top} lists {f}, but {split} has no metadata.yaml")
+            out.append(split)
+        return out
     found = sorted(d for d in p.iterdir() if d.is_dir() and (d / "metadata.yaml").exists())
     if not found:
         raise BagError(f"{p}: no rosbag2 split found (no metadata.yaml in it or its subdirectories)")
@@ -77,73 +139,88 @@ def splits(path: str | Path) -> list[Path]:
 def _open(split: Path) -> Any:
     from rosbags.highlevel import AnyReader
 
+    read_metadata(split / "metadata.yaml")  # our own checks first, with their messages
     try:
         reader = AnyReader([split])
         reader.open()
     except Exception as exc:  # rosbags raises many kinds on damaged files
-        raise BagError(f"{split}: cannot open bag: {exc}") from None
+        raise BagError(f"{split}: cannot open bag: {type(exc).__name__}: {str(exc)[:300]}") from None
     return reader
 
 
-def messages(path: str | Path, topics: tuple[str, ...] | None = None) -> Iterator[tuple[str, int, Any]]:
-    """``(topic, timestamp_ns, message)`` over every split, decoded with the embedded types."""
+def _iterate(path: str | Path, topics: tuple[str, ...] | None, decode: bool) -> Iterator[tuple[str, str, int, Any]]:
     for split in splits(path):
         reader = _open(split)
         try:
             conns = [c for c in reader.connections if topics is None or c.topic in topics]
             for conn, ts, raw in reader.messages(connections=conns):
-                yield conn.topic, ts, reader.deserialize(raw, conn.msgtype)
+                yield conn.topic, conn.msgtype, ts, reader.deserialize(raw, conn.msgtype) if decode else bytes(raw)
         except BagError:
             raise
         except Exception as exc:
-            raise BagError(f"{split}: damaged bag: {type(exc).__name__}: {exc}") from None
+            raise BagError(f"{split}: damaged bag: {type(exc).__name__}: {str(exc)[:300]}") from None
         finally:
             reader.close()
+
+
+def messages(path: str | Path, topics: tuple[str, ...] | None = None) -> Iterator[tuple[str, int, Any]]:
+    """``(topic, timestamp_ns, message)`` over every split, decoded with the embedded definitions."""
+    for topic, _, ts, msg in _iterate(path, topics, decode=True):
+        yield topic, ts, msg
 
 
 def raw_messages(path: str | Path,
                  topics: tuple[str, ...] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
     """``(topic, msgtype, timestamp_ns, serialized bytes)`` over every split."""
+    yield from _iterate(path, topics, decode=False)
+
+
+def connections(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Per topic: its type, the definition hash and the count ``metadata.yaml`` claims."""
+    out: dict[str, dict[str, Any]] = {}
     for split in splits(path):
         reader = _open(split)
         try:
-            conns = [c for c in reader.connections if topics is None or c.topic in topics]
-            for conn, ts, raw in reader.messages(connections=conns):
-                yield conn.topic, conn.msgtype, ts, bytes(raw)
-        except Exception as exc:
-            raise BagError(f"{split}: damaged bag: {type(exc).__name__}: {exc}") from None
+            for conn in reader.connections:
+                entry = out.setdefault(conn.topic, {"type": conn.msgtype, "hash": conn.digest, "claimed": 0})
+                if entry["type"] != conn.msgtype:
+                    raise BagError(f"{split}: topic {conn.topic} is {conn.msgtype} here and {entry['type']} before")
+                entry["claimed"] += conn.msgcount
         finally:
             reader.close()
+    return out
 
 
 def info(path: str | Path) -> dict[str, Any]:
-    """What ``ros2 bag info`` says, over all splits: topics, types, counts, duration."""
-    topics: dict[str, dict[str, Any]] = {}
+    """What ``ros2 bag info`` says, over all splits, counted from the storage itself.
+
+    ``mismatches`` lists every topic whose ``metadata.yaml`` count differs from what the
+    storage holds.
+    """
+    parts = splits(path)
+    conns = connections(path)
+    counts = dict.fromkeys(conns, 0)
     start: int | None = None
     end: int | None = None
-    storage: set[str] = set()
-    parts = splits(path)
-    for split in parts:
-        reader = _open(split)
-        try:
-            for conn in reader.connections:
-                entry = topics.setdefault(conn.topic, {"type": conn.msgtype, "count": 0})
-                entry["count"] += conn.msgcount
-            if reader.message_count:
-                start = reader.start_time if start is None else min(start, reader.start_time)
-                end = reader.end_time if end is None else max(end, reader.end_time)
-            storage.update(f.suffix for f in split.iterdir() if f.suffix in (".mcap", ".db3"))
-        finally:
-            reader.close()
+    for topic, _, ts, _ in raw_messages(path):
+        counts[topic] = counts.get(topic, 0) + 1
+        start = ts if start is None else min(start, ts)
+        end = ts if end is None else max(end, ts)
+    storage = sorted({f.suffix.lstrip(".") for s in parts for f in s.iterdir() if f.suffix in _STORAGE_SUFFIXES})
+    topics = {t: {"type": c["type"], "count": counts.get(t, 0), "metadata_count": c["claimed"]}
+              for t, c in sorted(conns.items())}
+    mismatches = [f"{t}: metadata.yaml says {e['metadata_count']} messages, the storage holds {e['count']}"
+                  for t, e in topics.items() if e["count"] != e["metadata_count"]]
     return {
         "path": str(path),
         "splits": len(parts),
-        "storage": sorted(s.lstrip(".") for s in storage),
+        "storage": storage,
         "start_ns": start,
         "end_ns": end,
         "duration_s": (end - start) / 1e9 if start is not None and end is not None else 0.0,
-        "messages": sum(t["count"] for t in topics.values()),
-        "topics": dict(sorted(topics.items())),
+        "messages": sum(counts.values()),
+        "topics": topics,
+        "mismatches": mismatches,
     }
 
 
@@ -151,72 +228,146 @@ def info_text(doc: dict[str, Any]) -> str:
     lines = [
         f"Files:             {doc['path']} ({doc['splits']} split(s), {', '.join(doc['storage'])})",
         f"Duration:          {doc['duration_s']:.6f} s",
-        f"Messages:          {doc['messages']}",
+        f"Messages:          {doc['messages']} (counted in the storage)",
         "Topic information:",
     ]
     for topic, t in doc["topics"].items():
-        lines.append(f"  Topic: {topic} | Type: {t['type']} | Count: {t['count']} | "
-                     "Serialization Format: cdr")
+        lines.append(f"  Topic: {topic} | Type: {t['type']} | Count: {t['count']} | Serialization Format: cdr")
+    lines += [f"MISMATCH: {m}" for m in doc["mismatches"]]
     return "\n".join(lines)
 
 
-@dataclass
-class RecordedRun:
-    """The loop signals of a recorded run, aligned by sample number."""
+def check_types(path: str | Path) -> dict[str, str]:
+    """``{topic: msgtype}``, every type one our packages provide with the installed definition.
 
-    seq: np.ndarray
-    x: np.ndarray
-    delta: np.ndarray
-    q: np.ndarray
-    xe_hat: np.ndarray
-    u: np.ndarray
-    z: np.ndarray
-    failure: str
-    stamps_ns: np.ndarray
-
-
-def load_run(path: str | Path) -> RecordedRun:
-    """Samples of a recorded run: states, estimates, commands and status, by sample number.
-
-    A sample counts when the command for it exists (the last one of a run that failed
-    has none); repeated messages (lockstep retransmissions) are read once.
+    A type we do not provide, or one whose definition hash differs from the installed
+    one (an edited bag, or one from another version of our messages), is refused by name.
     """
-    states: dict[int, Any] = {}
-    est: dict[int, Any] = {}
-    cmd: dict[int, Any] = {}
-    status: dict[int, Any] = {}
-    failure = ""
-    for topic, _, msg in messages(path, ("/plant/state", "/eso/estimate", "/controller/command",
-                                         "/controller/status")):
-        if topic == "/plant/state":
-            states.setdefault(int(msg.seq), msg)
-        elif topic == "/eso/estimate":
-            est.setdefault(int(msg.state_seq), msg)
+    out = {}
+    for topic, c in connections(path).items():
+        msgtype = c["type"]
+        if msgtype not in KNOWN_TYPES:
+            raise BagError(f"{path}: topic {topic} has type {msgtype!r}, which this tool does not publish; known "
+                           f"types: {', '.join(sorted(KNOWN_TYPES))}")
+        ours = type_hash(msgtype)
+        if c["hash"] and c["hash"] != ours:
+            raise BagError(f"{path}: topic {topic} claims {msgtype} with definition hash {c['hash']}, but the "
+                           f"installed {msgtype} has {ours}: the bag was edited or comes from another version")
+        out[topic] = msgtype
+    return out
+
+
+def read_json(path: Path, what: str) -> dict[str, Any]:
+    """A JSON document of a bag (``run.json``, ``recording.json``), bounded and checked."""
+    try:
+        doc = json.loads(read_text_file(path, what, _MAX_META_BYTES))
+    except ConfigError as exc:
+        raise BagError(str(exc)) from None
+    except (ValueError, RecursionError) as exc:
+        raise BagError(f"{path}: not valid JSON: {str(exc)[:200]}") from None
+    if not isinstance(doc, dict):
+        raise BagError(f"{path}: expected a JSON object")
+    return doc
+
+
+# ------------------------------------------------------------------------------------
+# the loop's samples, joined by sample number, streamed
+# ------------------------------------------------------------------------------------
+@dataclass
+class Sample:
+    """One sample of the loop as recorded: the plant's state, the estimate, the answer."""
+
+    seq: int
+    stamp_ns: int
+    x: tuple[float, ...]
+    x_true: tuple[float, ...]
+    delta: tuple[float, ...]
+    u_applied_before: float  # the input applied over the period that ended at this sample
+    q: tuple[float, ...] | None = None
+    xe_hat: tuple[float, ...] | None = None
+    u: float | None = None  # the command answering it
+    z: tuple[float, ...] | None = None
+    margin: tuple[float, ...] | None = None
+    controller: str = ""
+    failure: str = ""
+
+    @property
+    def answered(self) -> bool:
+        return self.q is not None and self.u is not None
+
+
+def _floats(v: Any) -> tuple[float, ...]:
+    return tuple(float(a) for a in v)
+
+
+#: a sample still incomplete this many samples after the newest state is yielded as it is
+JOIN_WINDOW = 256
+
+
+def samples(path: str | Path, pending_limit: int = 100_000) -> Iterator[Sample]:
+    """The loop's samples in sample order, each joined with its estimate, command and status.
+
+    Memory is bounded by how far out of order the topics are (``pending_limit``). Repeated
+    messages (lockstep retransmissions) are read once. A sample is yielded, in order, once
+    it has its estimate, command and status, or once it is :data:`JOIN_WINDOW` samples
+    older than the newest state, or at the end; an unanswered one (a real-time plant's
+    sample the controller did not see) has ``answered`` False.
+    """
+    pending: dict[int, Sample] = {}
+    early: dict[str, dict[int, Any]] = {t: {} for t in LOOP_TOPICS[1:]}
+    newest = -1
+    last_yielded = -1
+
+    def attach(s: Sample, topic: str, msg: Any) -> None:
+        if topic == "/eso/estimate":
+            if s.q is None:
+                s.q, s.xe_hat = _floats(msg.q), _floats(msg.xe_hat)
         elif topic == "/controller/command":
-            cmd.setdefault(int(msg.state_seq), msg)
+            if s.u is None:
+                s.u = float(msg.u)
+        elif not s.controller:
+            s.z, s.margin = _floats(msg.z), _floats(msg.margin)
+            s.controller, s.failure = str(msg.controller), str(msg.failure)
+
+    def complete(s: Sample) -> bool:
+        return s.answered and bool(s.controller)
+
+    for topic, _, msg in messages(path, LOOP_TOPICS):
+        if topic == "/plant/state":
+            seq = int(msg.seq)
+            if seq in pending or seq <= last_yielded:
+                continue
+            x = _floats(msg.x)
+            true = getattr(msg, "x_true", ())
+            s = Sample(seq, int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec), x,
+                       _floats(true) if len(true) else x, _floats(msg.delta), float(msg.u_applied))
+            for t, store in early.items():
+                if seq in store:
+                    attach(s, t, store.pop(seq))
+            pending[seq] = s
+            newest = max(newest, seq)
         else:
-            status.setdefault(int(msg.state_seq), msg)
-            if msg.failure and not failure:
-                failure = str(msg.failure)
-    seqs = sorted(s for s in cmd if s in states and s in est)
-    if not seqs:
-        raise BagError(f"{path}: no complete sample (state, estimate and command) in the bag")
-    if seqs != list(range(seqs[0], seqs[0] + len(seqs))):
-        missing = sorted(set(range(seqs[0], seqs[-1] + 1)) - set(seqs))
-        raise BagError(f"{path}: samples missing from the recording: {missing[:10]}")
-    nz = max(len(status[s].z) for s in seqs if s in status) if status else 0
-    return RecordedRun(
-        seq=np.array(seqs),
-        x=np.array([list(states[s].x) for s in seqs], dtype=float),
-        delta=np.array([list(states[s].delta) for s in seqs], dtype=float),
-        q=np.array([list(est[s].q) for s in seqs], dtype=float).reshape(len(seqs), -1),
-        xe_hat=np.array([list(est[s].xe_hat) for s in seqs], dtype=float),
-        u=np.array([cmd[s].u for s in seqs], dtype=float),
-        # a safe-mode status (real time) has no z: NaN, as for a sample without status
-        z=np.array([list(status[s].z) if s in status and len(status[s].z) == nz else [np.nan] * nz
-                    for s in seqs],
-                   dtype=float).reshape(len(seqs), nz),
-        failure=failure,
-        stamps_ns=np.array([states[s].header.stamp.sec * 10**9 + states[s].header.stamp.nanosec
-                            for s in seqs], dtype=np.int64),
-    )
+            seq = int(msg.state_seq)
+            target = pending.get(seq)
+            if target is not None:
+                attach(target, topic, msg)
+            elif seq > last_yielded:
+                early[topic].setdefault(seq, msg)
+        while pending:
+            first = min(pending)
+            if not (complete(pending[first]) or first < newest - JOIN_WINDOW):
+                break
+            last_yielded = first
+            yield pending.pop(first)
+        if len(pending) + sum(len(v) for v in early.values()) > pending_limit:
+            raise BagError(f"{path}: more than {pending_limit} messages wait for their sample; the topics are too "
+                           "far out of order (or samples are missing) to join them")
+    for seq in sorted(pending):
+        yield pending.pop(seq)
+
+
+def check_finite(s: Sample, path: str | Path) -> None:
+    for name, values in (("x", s.x), ("x_true", s.x_true), ("q", s.q or ()), ("u", (s.u,) if s.u is not None else ())):
+        if not all(math.isfinite(v) for v in values):
+            raise BagError(f"{path}: sample {s.seq} has a non-finite {name} ({values}); a bag with NaN or inf "
+                           "states is no record of a feasible run")

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from .core import config as cfgmod
+from .core.errors import EXIT_BAD_RESULT, EXIT_SIGNAL_BASE, InputError, RunError, RunInterruptedError
 
 EXECUTABLES = {
     "recorder": ("sccdc_controller", "recorder_node"),
@@ -37,16 +38,8 @@ SUPERVISOR = ("sccdc_controller", "supervisor_node")
 COMPOSED = ("sccdc_controller", "composed")
 
 
-class RunError(RuntimeError):
-    """The stack could not be run to the end; the message says which process and why."""
-
-
-class RunInterruptedError(RunError):
-    """``sccdc run`` got SIGINT (Ctrl-C), SIGTERM or SIGHUP and stopped every process."""
-
-    def __init__(self, message: str, signum: int) -> None:
-        super().__init__(message)
-        self.signum = signum
+#: exit codes of a node that stopped as asked: done (0), or at the SIGINT the runner sent
+STOPPED_OK = (0, EXIT_SIGNAL_BASE + signal.SIGINT, -signal.SIGINT)
 
 
 class _Signal(BaseException):
@@ -92,10 +85,10 @@ def executable(package: str, name: str) -> Path:
     try:
         prefix = Path(get_package_prefix(package))
     except PackageNotFoundError:
-        raise RunError(f"package {package!r} is not installed (run bin/bootstrap)") from None
+        raise InputError(f"package {package!r} is not installed (run bin/bootstrap)") from None
     path = prefix / "lib" / package / name
     if not os.access(path, os.X_OK):
-        raise RunError(f"{path}: executable of {package}/{name} missing (run bin/bootstrap)")
+        raise InputError(f"{path}: executable of {package}/{name} missing (run bin/bootstrap)")
     return path
 
 
@@ -106,8 +99,8 @@ class Proc:
     threads: list[threading.Thread] = field(default_factory=list)
 
 
-class Stack:
-    """Processes of one run."""
+class ProcessGroup:
+    """The OS processes of one run, their output streamed with a prefix."""
 
     def __init__(self, quiet: bool = False) -> None:
         self.procs: list[Proc] = []
@@ -198,7 +191,7 @@ def ros_args(config: str, sets: list[str], extra: dict[str, Any]) -> list[str]:
     return args
 
 
-def _wait_for(main: Proc, stack: Stack, start: float, duration_s: float, dt_s: float,
+def _wait_for(main: Proc, stack: ProcessGroup, start: float, duration_s: float, dt_s: float,
               stall_s: float) -> None:
     """Until ``main`` exits: fail on a dead peer or a stall, show progress in sim seconds."""
     interactive = sys.stderr.isatty()
@@ -234,12 +227,12 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
               stall_s: float = 30.0, supervisor: bool = False) -> dict[str, Any]:
     """Run the stack to the end of ``duration_s``; return wall time, exit codes, log tail."""
     if os.environ.get("ROS_SECURITY_ENABLE", "").lower() == "true":
-        raise RunError("ROS_SECURITY_ENABLE=true, but these ROS 2 wheels have no DDS security "
+        raise InputError("ROS_SECURITY_ENABLE=true, but these ROS 2 wheels have no DDS security "
                        "plugins (SROS2); refusing to run unsecured. Unset it to run without security.")
     steps = round(duration_s / dt_s)
     common_extra: dict[str, Any] = {"controller.law": law, "duration_s": repr(duration_s),
                                     "lockstep.recorder": "true",
-                                    "lockstep.supervisor": "true" if supervisor else "false"}
+                                    "supervisor.enabled": "true" if supervisor else "false"}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     if os.environ.get("SCCDC_DOMAIN_PER_RUN") == "1":
         # a domain of this run's own: a second run on this host (or a test) cannot cross-talk
@@ -247,14 +240,16 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     if not quiet:
         print(f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, discovery "
               f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')}", file=sys.stderr)
-    def describe() -> None:
-        # what produced the bag, so a replay can rebuild the same nodes without the checkout
-        (bag / "run.json").write_text(json.dumps({
-            "config": config, "config_text": Path(config).read_text(encoding="utf-8"), "sets": sets,
-            "controller": law, "duration_s": duration_s, "dt_s": dt_s, "composed": composed,
-        }, indent=2) + "\n", encoding="utf-8")
+    config_text = cfgmod.read_text_file(config, "params file")
 
-    stack = Stack(quiet=quiet)
+    def describe(ended: str) -> dict[str, Any]:
+        # what produced the bag, so a report can rebuild the same nodes without the checkout
+        doc = {"config": config, "config_text": config_text, "sets": sets, "controller": law,
+               "duration_s": duration_s, "dt_s": dt_s, "steps": steps, "composed": composed, "ended": ended}
+        (bag / "run.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        return doc
+
+    stack = ProcessGroup(quiet=quiet)
     start = time.monotonic()
     with _signals_stop_the_stack():
         try:
@@ -281,7 +276,7 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
         except _Signal as sig:
             codes = stack.stop()
             if bag.is_dir():
-                describe()
+                describe("interrupted")
             name = signal.Signals(sig.signum).name
             raise RunInterruptedError(
                 f"interrupted by {name} at t = {stack.progress_t:g} s; stopped every process by PID "
@@ -289,9 +284,27 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
         except BaseException:
             stack.stop()
             raise
-    describe()
-    bad = {k: v for k, v in codes.items() if v not in (0, -signal.SIGINT)}
+    recording = _recording(bag)
+    ended = "complete"
+    if recording is not None and recording.get("stopped"):
+        ended = "stopped"
+    elif recording is not None and recording.get("failure"):
+        ended = "failed"
+    run = describe(ended)
+    # 1: the node ran and saw something bad (an untrusted source, a stop): recording.json says what
+    bad = {k: v for k, v in codes.items() if v not in (*STOPPED_OK, EXIT_BAD_RESULT)}
     if bad:
         tail = "\n".join(stack.log[-20:])
-        raise RunError(f"processes failed: {bad}\n{tail}")
-    return {"wall_s": wall, "steps": steps, "codes": codes, "log": stack.log}
+        raise RunError(f"processes failed (exit codes {bad}; 2: invalid configuration, 3: internal error):\n{tail}")
+    return {"wall_s": wall, "steps": steps, "codes": codes, "log": stack.log, "run": run, "recording": recording}
+
+
+def _recording(bag: Path) -> dict[str, Any] | None:
+    path = bag / "recording.json"
+    if not path.exists():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError:
+        return None
+    return doc if isinstance(doc, dict) else None

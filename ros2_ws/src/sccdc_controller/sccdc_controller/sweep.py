@@ -4,10 +4,16 @@ Each run draws, from the ranges of the example YAML (``sweep.*``), the true plan
 constants (disturbance amplitude and frequency, plant-parameter mismatch: the controller
 keeps the nominal values), an initial state in ``[sweep.x0_lo, sweep.x0_hi]``, and an
 initial disturbance-estimate error in ``[sweep.xe0_lo, sweep.xe0_hi]``. Initial states
-outside the feasible set (Theorem 1's condition (2), Assumption 2) are refused and
-counted, not run: the promise of zero violations holds inside the assumptions only.
-Run ``i`` uses the seed ``S + i``, so any run is re-run alone with
-``sccdc sweep CONFIG --runs 1 --seed S+i``. Runs are spread over ``--workers`` processes.
+outside the feasible set (the initial state outside a constraint, Theorem 1's condition
+(2)) are refused and counted with the condition, the value and the bound, not run: the
+promise of zero violations holds inside the assumptions only.
+
+A run is a pure function of ``(config, law, seed)`` (:func:`run_draw`); run ``i`` uses the
+seed ``S + i``, so any run is rerun alone with ``sccdc sweep CONFIG --runs 1 --seed S+i``.
+Results are written to ``DIR/runs.jsonl`` as they arrive, in any order, so memory stays
+bounded for large studies and ``--resume`` reruns only what is not on disk; the summary
+(``sweep.json``) comes from the file. Runs go to ``--workers`` local processes (or a Dask
+cluster, :mod:`.cluster`).
 """
 
 from __future__ import annotations
@@ -15,21 +21,38 @@ from __future__ import annotations
 import json
 import os
 import shlex
-import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .app import Progress
 from .core import config as cfgmod
-from .core.errors import ConfigError, SimulationError
-from .core.feasibility import check
-from .core.simulate import Stack, build_stack, simulate
+from .core.config import LawName
+from .core.errors import BadResultError, InputError, SimulationError
+from .core.feasibility import Report, check, initial_checks
+from .core.simulate import Loop, build_loop, simulate, step_budget
 
-_WORKER: dict[str, Any] = {}
+MAX_RUNS = 10_000_000
+MAX_SEED = 2**62
+
+
+@dataclass(frozen=True)
+class SweepTask:
+    """What a worker needs to run any draw: picklable, and the same on every engine."""
+
+    config_text: str
+    source: str
+    sets: tuple[str, ...]
+    law: LawName
+
+    @property
+    def key(self) -> str:
+        return json.dumps([self.config_text, self.sets, self.law])
 
 
 @dataclass(frozen=True)
@@ -40,139 +63,277 @@ class Draw:
     xe0_error: tuple[float, ...]
 
 
-def ranges(cfg: cfgmod.Config) -> dict[str, tuple[float, float]]:
-    out = {}
-    for name, value in cfg.params.items():
-        if name.startswith(cfgmod.SWEEP_CONSTANT_PREFIX):
-            lo, hi = value
-            out[name[len(cfgmod.SWEEP_CONSTANT_PREFIX):]] = (float(min(lo, hi)), float(max(lo, hi)))
-    unknown = set(out) - set(cfg.constants)
-    if unknown:
-        raise ConfigError(f"sweep.constants names {sorted(unknown)} that are not plant constants")
-    return out
-
-
 def draw(cfg: cfgmod.Config, seed: int) -> Draw:
     rng = np.random.default_rng(seed)
-    consts = dict(cfg.constants)
-    for name, (lo, hi) in ranges(cfg).items():
+    consts = dict(cfg.plant.constants)
+    for name, (lo, hi) in sorted(cfg.sweep.constants.items()):
         consts[name] = float(rng.uniform(lo, hi))
-    x0 = tuple(float(rng.uniform(lo, hi)) for lo, hi in zip(cfg["sweep.x0_lo"], cfg["sweep.x0_hi"], strict=True))
-    xe = tuple(float(rng.uniform(lo, hi)) for lo, hi in zip(cfg["sweep.xe0_lo"], cfg["sweep.xe0_hi"], strict=True))
+    sw = cfg.sweep
+    x0 = tuple(float(rng.uniform(lo, hi)) for lo, hi in zip(sw.x0_lo, sw.x0_hi, strict=True))
+    xe = tuple(float(rng.uniform(lo, hi)) for lo, hi in zip(sw.xe0_lo, sw.xe0_hi, strict=True))
     return Draw(seed, consts, x0, xe)
 
 
-def _init(config_path: str, sets: list[str], law: str) -> None:
-    cfg = cfgmod.load(config_path, sets)
-    _WORKER.update(cfg=cfg, law=law, stack=build_stack(cfg, law))
+#: per worker process: the config and the loop of each task, built (and derived) once
+_WORKER: dict[str, tuple[cfgmod.Config, Loop]] = {}
 
 
-def run_draw(seed: int) -> dict[str, Any]:
-    cfg: cfgmod.Config = _WORKER["cfg"]
-    law: str = _WORKER["law"]
+def _loop_of(task: SweepTask) -> tuple[cfgmod.Config, Loop]:
+    entry = _WORKER.get(task.key)
+    if entry is None:
+        cfg = cfgmod.from_text(task.config_text, task.source, task.sets)
+        entry = (cfg, build_loop(cfg, task.law))
+        _WORKER.clear()  # one task at a time per worker: keep memory flat
+        _WORKER[task.key] = entry
+    return entry
+
+
+def _first_error(report: Report) -> str:
+    errs = report.errors()
+    return f"{errs[0].condition}: {errs[0].message}" if errs else ""
+
+
+def run_draw(task: SweepTask, seed: int) -> dict[str, Any]:
+    """One run of the sweep: a pure function of ``(task, seed)``."""
+    cfg, base = _loop_of(task)
     d = draw(cfg, seed)
-    # the controller and observer see the nominal model, the measured x(0), and an
-    # initial disturbance estimate off by the drawn error (the true Delta(0, x0) is 0 here
-    # only by chance, so the error is relative to it)
-    base: Stack = _WORKER["stack"]
-    run_cfg = cfg.with_overrides([f"plant.x0={list(d.x0)}", f"eso.xhat0={list(d.x0)}",
-                                  f"eso.xe0={[_delta0(base, d, i) + e for i, e in enumerate(d.xe0_error)]}"])
-    stack = build_stack(run_cfg, law)
-    stack.plant_constants = tuple(d.constants[c] for c in stack.plant.constant_names)
-    report = check(stack, with_run=False)
+    truth = tuple(d.constants[c] for c in base.plant.constant_names)
+    # the observer sees the measured x(0) and an initial disturbance estimate off by the
+    # drawn error (relative to the true Delta(0, x(0)))
+    delta0 = base.runtime.with_constants(truth).delta(0.0, d.x0)
+    q_cfg = cfg.with_values({"plant.x0": list(d.x0), "eso.xhat0": list(d.x0),
+                             "eso.xe0": [a + b for a, b in zip(delta0, d.xe0_error, strict=True)]})
+    loop = base.for_run(d.x0, base.observers.bank.initial_state(q_cfg), truth)
     row: dict[str, Any] = {"seed": seed, "constants": d.constants, "x0": d.x0, "xe0_error": d.xe0_error}
+    report = Report(loop.name)
+    initial_checks(loop, report)
     if not report.feasible:
-        row["refused"] = "; ".join(f.condition for f in report.findings if f.level == "error")
+        row["refused"] = _first_error(report)
         return row
     try:
-        res = simulate(stack, float(cfg["sweep.duration_s"]))
+        res = simulate(loop, cfg.sweep.duration_s)
     except SimulationError as exc:
         row["error"] = str(exc)
         return row
-    k_c = np.array(cfg["plant.k_c"], dtype=float)
-    margin = (k_c - np.abs(res.x)) / k_c
+    m = res.document(task.source, True)
+    margins = [s["min_margin"] for s in m["states"]]
+    finite = [v for v in margins if v is not None]
     row.update(
         refused=None,
-        violations=int(np.count_nonzero(margin < 0.0)),
-        min_margin=float(np.min(margin)) if margin.size else None,
-        worst_state=int(np.argmin(np.min(margin, axis=0))) + 1 if margin.size else None,
+        violations=res.metrics.violation_total,
+        margins=margins,
+        min_margin=min(finite) if finite else None,
+        worst_state=(margins.index(min(finite)) + 1) if finite else None,
         barrier_crossed=None if res.barrier_crossed is None else str(res.barrier_crossed),
-        steady_error=float(np.max(np.abs((res.x[:, 0] - res.x1d)[res.t >= res.t[-1] / 2]))),
+        diverged=res.diverged,
+        steady_error=m["tracking_error"]["max_abs_steady"],
+        u_max_abs=m["u_max_abs"],
+        u_saturated_s=m["u_saturated_s"],
     )
     return row
 
 
-def _delta0(stack: Stack, d: Draw, i: int) -> float:
-    consts = tuple(d.constants[c] for c in stack.plant.constant_names)
-    return float(stack.funcs.delta((0.0,), d.x0, consts)[i])
+# ------------------------------------------------------------------------------------
+# engines
+# ------------------------------------------------------------------------------------
+def _init_worker() -> None:
+    # workers must not print a traceback at Ctrl-C: the client reports the interruption
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def sweep(config_path: str, sets: list[str], law: str, runs: int, seed: int, workers: int,
-          out: Path | None) -> dict[str, Any]:
-    cfg = cfgmod.load(config_path, sets)
-    ranges(cfg)
-    start = time.perf_counter()
-    seeds = [seed + i for i in range(runs)]
-    rows: list[dict[str, Any]] = []
-    tty = sys.stderr.isatty()
-    if workers <= 1:
-        _init(config_path, sets, law)
-        iterator: Any = map(run_draw, seeds)
-    else:
-        pool = ProcessPoolExecutor(max_workers=workers, initializer=_init, initargs=(config_path, sets, law))
-        iterator = pool.map(run_draw, seeds, chunksize=max(1, runs // (workers * 20)))
-    for k, row in enumerate(iterator, start=1):
-        rows.append(row)
-        if tty or k == runs or k % max(1, runs // 10) == 0:
-            bad = sum(1 for r in rows if r.get("violations"))
-            print(f"\r  sweep: {k}/{runs} runs, {bad} with violations, {time.perf_counter() - start:.0f} s",
-                  end="\n" if not tty or k == runs else "", file=sys.stderr, flush=True)
-    if workers > 1:
-        pool.shutdown()
-    wall = time.perf_counter() - start
-    ran = [r for r in rows if r.get("refused") is None and "error" not in r]
-    margins = np.array([r["min_margin"] for r in ran], dtype=float)
-    worst = min(ran, key=lambda r: r["min_margin"]) if ran else None
-    doc = {
-        "config": config_path, "sets": sets, "controller": law, "runs": runs, "seed": seed,
-        "workers": workers, "wall_s": wall, "duration_s": float(cfg["sweep.duration_s"]),
-        "ran": len(ran), "refused": sum(1 for r in rows if r.get("refused")),
-        "errors": sum(1 for r in rows if "error" in r),
-        "runs_with_violations": sum(1 for r in ran if r["violations"]),
-        "barrier_crossings": sum(1 for r in ran if r["barrier_crossed"]),
-        "min_margin_percentiles": {str(p): float(np.percentile(margins, p)) for p in (0, 1, 5, 25, 50)}
-        if margins.size else {},
-        "worst": worst,
-        # with the run's --set values, or the rerun draws from other ranges
-        "rerun_worst": None if worst is None else shlex.join(
-            ["bin/sccdc", "sweep", config_path, *cfgmod.set_args(sets), "--controller", law, "--runs", "1",
-             "--seed", str(worst["seed"])]),
-    }
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "sweep.json").write_text(json.dumps({**doc, "rows": rows}, indent=2) + "\n", encoding="utf-8")
-        if margins.size:
-            _histogram(margins, out / "sweep_margins.png", doc)
-    return doc
+class LocalEngine:
+    """``--workers`` processes of this machine, at most ``2 x workers`` runs in flight."""
 
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self.name = f"{workers} local process{'es' if workers > 1 else ''}"
 
-def _histogram(margins: np.ndarray, path: Path, doc: dict[str, Any]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    ax.hist(margins, bins=40, color="tab:blue")
-    ax.axvline(0.0, color="red", label="constraint")
-    ax.set_xlabel("smallest margin min_i,t (k_ci - |x_i|)/k_ci of a run")
-    ax.set_ylabel("runs")
-    ax.set_title(f"{doc['controller']}: {doc['ran']} runs, {doc['runs_with_violations']} with violations")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    def run(self, task: SweepTask, seeds: Iterable[int]) -> Iterator[dict[str, Any]]:
+        if self.workers <= 1:
+            for seed in seeds:
+                yield run_draw(task, seed)
+            return
+        with ProcessPoolExecutor(max_workers=self.workers, initializer=_init_worker) as pool:
+            it = iter(seeds)
+            flight: set[Future[dict[str, Any]]] = set()
+            for seed in it:
+                flight.add(pool.submit(run_draw, task, seed))
+                if len(flight) >= 2 * self.workers * 8:
+                    done, flight = wait(flight, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        yield f.result()
+            while flight:
+                done, flight = wait(flight, return_when=FIRST_COMPLETED)
+                for f in done:
+                    yield f.result()
 
 
 def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)))
+
+
+def check_args(runs: int, seed: int, workers: int | None) -> int:
+    """Validate the sweep's numbers (InputError naming the option and what is valid)."""
+    if not 1 <= runs <= MAX_RUNS:
+        raise InputError(f"--runs {runs}: expected 1 to {MAX_RUNS:,} runs")
+    if not 0 <= seed <= MAX_SEED - runs:
+        raise InputError(f"--seed {seed}: expected 0 to {MAX_SEED - runs} (the seeds S .. S + runs - 1 must be "
+                         "non-negative 62-bit integers)")
+    cpus = default_workers()
+    w = cpus if workers is None else workers
+    if not 1 <= w <= cpus:
+        raise InputError(f"--workers {w}: this machine has {cpus} CPUs for this process; expected 1 to {cpus} "
+                         "local workers (more needs a cluster: --scheduler)")
+    return w
+
+
+# ------------------------------------------------------------------------------------
+# the study
+# ------------------------------------------------------------------------------------
+RESULTS = "runs.jsonl"
+
+
+def _done_seeds(path: Path, lo: int, hi: int) -> set[int]:
+    done: set[int] = set()
+    if not path.exists():
+        return done
+    with path.open(encoding="utf-8") as f:
+        for line in f:
+            try:
+                seed = int(json.loads(line)["seed"])
+            except (ValueError, KeyError, TypeError):
+                continue  # a line cut by a kill: that run is rerun
+            if lo <= seed < hi:
+                done.add(seed)
+    return done
+
+
+def read_rows(path: Path, lo: int, hi: int) -> Iterator[dict[str, Any]]:
+    """The rows of ``runs.jsonl`` for seeds in ``[lo, hi)``, each once (the first written)."""
+    seen: set[int] = set()
+    with path.open(encoding="utf-8") as f:
+        for line in f:
+            try:
+                row = json.loads(line)
+                seed = int(row["seed"])
+            except (ValueError, KeyError, TypeError):
+                continue
+            if lo <= seed < hi and seed not in seen:
+                seen.add(seed)
+                yield row
+
+
+def sweep(config_path: str, sets: list[str], law: LawName, runs: int, seed: int, workers: int | None,
+          out: Path, *, resume: bool = False, engine: Any = None,
+          on_row: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Run the study; rows go to ``out/runs.jsonl`` as they come, the summary to ``out/sweep.json``."""
+    w = check_args(runs, seed, workers)
+    cfg = cfgmod.load(config_path, sets)
+    step_budget(cfg, cfg.sweep.duration_s, 10**8)
+    loop = build_loop(cfg, law)
+    base_report = check(loop, with_run=False)
+    static_errors = [f for f in base_report.errors() if f.condition not in ("initial state", "condition (2)")]
+    if static_errors:
+        raise BadResultError("the sweep's config fails checks that no draw can change: "
+                             + "; ".join(f"{f.condition}: {f.message}" for f in static_errors))
+    task = SweepTask(Path(config_path).read_text(encoding="utf-8"), config_path, tuple(sets), law)
+    eng = engine or LocalEngine(w)
+    results = out / RESULTS
+    done = _done_seeds(results, seed, seed + runs) if resume else set()
+    todo = (s for s in range(seed, seed + runs) if s not in done)
+    start = time.perf_counter()
+    progress = Progress("sweep", runs, " runs")
+    bad = 0
+    count = len(done)
+    with results.open("a", encoding="utf-8") as f:
+        for row in eng.run(task, todo):
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+            count += 1
+            bad += bool(row.get("violations"))
+            if on_row is not None:
+                on_row(row)
+            progress(count, f"{bad} with violations")
+    progress.close()
+    wall = time.perf_counter() - start
+    doc = summarize(results, config_path, sets, law, runs, seed, eng.name, wall, len(done), cfg.n)
+    doc["figures"] = []
+    margins = np.array([[np.nan if v is None else v for v in r["margins"]] for r in
+                        read_rows(results, seed, seed + runs) if r.get("margins")], dtype=float).reshape(-1, cfg.n)
+    if len(margins):
+        from .plots import sweep_margins
+
+        sweep_margins(margins, out / "sweep_margins.png", law, doc["ran"], doc["runs_with_violations"])
+        doc["figures"].append("sweep_margins.png")
+    (out / "sweep.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    return doc
+
+
+def _pct(values: list[float]) -> dict[str, float]:
+    if not values:
+        return {}
+    arr = np.asarray(values, dtype=float)
+    return {str(p): float(np.percentile(arr, p)) for p in (0, 1, 5, 25, 50, 75, 95, 99, 100)}
+
+
+def summarize(results: Path, config_path: str, sets: list[str], law: LawName, runs: int, seed: int, engine: str,
+              wall_s: float, resumed: int, n: int) -> dict[str, Any]:
+    """The summary of the rows on disk for the seeds ``S .. S + runs - 1`` (order-independent)."""
+    ran = refused = errors = violated = crossings = diverged = 0
+    reasons: dict[str, int] = {}
+    refusals: list[dict[str, Any]] = []
+    error_rows: list[dict[str, Any]] = []
+    worst: dict[str, Any] | None = None
+    mins: list[float] = []
+    per_state: list[list[float]] = [[] for _ in range(n)]
+    steady: list[float] = []
+    umax: list[float] = []
+    saturated = 0
+    for r in read_rows(results, seed, seed + runs):
+        if r.get("refused"):
+            refused += 1
+            cond = str(r["refused"]).split(":")[0]
+            reasons[cond] = reasons.get(cond, 0) + 1
+            if len(refusals) < 10:
+                refusals.append({"seed": r["seed"], "reason": r["refused"]})
+            continue
+        if "error" in r:
+            errors += 1
+            if len(error_rows) < 10:
+                error_rows.append({"seed": r["seed"], "error": r["error"]})
+            continue
+        ran += 1
+        violated += bool(r["violations"])
+        crossings += bool(r["barrier_crossed"])
+        diverged += bool(r.get("diverged"))
+        if r["min_margin"] is not None:
+            mins.append(r["min_margin"])
+            if worst is None or r["min_margin"] < worst["min_margin"]:
+                worst = r
+        for i, v in enumerate(r["margins"][:n]):
+            if v is not None:
+                per_state[i].append(v)
+        if r["steady_error"] is not None:
+            steady.append(r["steady_error"])
+        if r["u_max_abs"] is not None:
+            umax.append(r["u_max_abs"])
+        saturated += bool(r.get("u_saturated_s"))
+    rerun = shlex.join(["bin/sccdc", "sweep", config_path, *cfgmod.set_args(sets), "--controller", law,
+                        "--runs", "1", "--seed", str(worst["seed"])]) if worst else None
+    return {
+        "config": config_path, "sets": sets, "controller": law, "runs": runs, "seed": seed, "engine": engine,
+        "wall_s": wall_s, "resumed_from_disk": resumed, "results": RESULTS,
+        "ran": ran, "refused": refused, "errors": errors, "missing": runs - ran - refused - errors,
+        "refused_by_condition": reasons, "refusal_examples": refusals, "error_examples": error_rows,
+        "runs_with_violations": violated, "barrier_crossings": crossings, "diverged": diverged,
+        "runs_saturated": saturated,
+        "min_margin_percentiles": _pct(mins),
+        "margin_percentiles_per_state": {f"x{i + 1}": _pct(v) for i, v in enumerate(per_state)},
+        "steady_error_percentiles": _pct(steady),
+        "u_max_abs_percentiles": _pct(umax),
+        "worst": worst,
+        # with the run's --set values, or the rerun draws from other ranges
+        "rerun_worst": rerun,
+    }

@@ -4,8 +4,11 @@ std_msgs/Header header
 uint64 seq
 # Sequence number of the PlantState this status refers to.
 uint64 state_seq
-# Name of the active control law: sccdc, fnrcdc, flc, rfc or pi.
+# Name of the law that answered this sample: sccdc, fnrcdc, flc, rfc or pi, "flc (fallback)"
+# once the observer diverged, safe-hold or safe-zero in the watchdog's safe mode.
 string controller
+# The command sent for this sample (NaN when none was sent).
+float64 u
 # Backstepping errors z_1 = x_1 - x_1d, z_i = x_i - alpha_{i-1}; units of x_i.
 float64[] z
 # Barriers L_i of the BLF (empty for laws without barriers); units of x_i.

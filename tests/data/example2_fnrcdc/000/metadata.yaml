@@ -26,7 +26,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sccdc_msgs/msg/PlantState
       type_description_hash: 
-        RIHS01_aeed5430e8fa867b2aca4afee22467e531d2e927f45de2ed210c8d19aa29d570
+        RIHS01_c78d8a7080c3744c00cc35da8807a2f6e04c9519af2dcdbc6992ec48a2b95ac0
   - message_count: 201
     topic_metadata:
       name: /eso/estimate
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sccdc_msgs/msg/ConstraintStatus
       type_description_hash: 
-        RIHS01_b312811e8eb7f0d20bf0378722d574aa3b908906762d88f396658aee66ce863b
+        RIHS01_4bd9dfd62b8405a511b07471fdcd1d1728686911bcf48e6cc44728a3fb64f07f
   - message_count: 3
     topic_metadata:
       name: /diagnostics
@@ -67,4 +67,12 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+  - message_count: 0
+    topic_metadata:
+      name: /supervisor/stop
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: 
+        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
   version: 9

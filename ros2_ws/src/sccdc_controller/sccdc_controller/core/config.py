@@ -5,9 +5,17 @@ Files use the ROS 2 params-file layout (``<node name>: {ros__parameters: {...}}`
 (``sccdc: {k: [...]}`` is the parameter ``sccdc.k``), exactly as rclpy does, so the
 name a user passes to ``--set`` is the name a node declares.
 
-Every parameter is declared in :data:`SCHEMA` with its type, description and range.
-Validation happens here, at configuration time, and names the parameter, the value and
-the valid range; the run loops then do no structural checking.
+Every parameter is declared in :data:`SCHEMA` with its type, description, range and
+default (a default may be derived from other parameters, e.g. ``eso.xhat0 = plant.x0``).
+:func:`validate` checks every value at configuration time, naming the parameter, the
+value and the valid range, and builds the frozen, typed views of :class:`Config`
+(``cfg.sccdc.L``, ``cfg.watchdog.deadline_s``) that the rest of the code reads; the run
+loops do no structural checking.
+
+YAML is read with budgets (:func:`load_yaml`): a file size cap, a bound on the number of
+nodes after alias expansion (an "alias bomb" of a few hundred bytes otherwise expands to
+gigabytes), a nesting depth, no recursive aliases, and no duplicate keys (YAML's
+last-wins would silently drop the first value).
 """
 
 from __future__ import annotations
@@ -15,195 +23,242 @@ from __future__ import annotations
 import difflib
 import math
 import re
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, TypeVar, cast, get_args
 
 import yaml
 
 from .errors import ConfigError
 
-LAWS = ("sccdc", "fnrcdc", "flc", "rfc", "pi")
-ESO_KINDS = ("none", "eso2", "eso3")
+LawName = Literal["sccdc", "fnrcdc", "flc", "rfc", "pi"]
+EsoKind = Literal["none", "eso2", "eso3"]
+Backend = Literal["python", "native"]
+TimingMode = Literal["lockstep", "realtime"]
+SafeMode = Literal["hold", "zero"]
+Storage = Literal["mcap", "sqlite3"]
+Engine = Literal["model", "mujoco"]
+StateInterface = Literal["sccdc", "joint_state"]
+CommandInterface = Literal["sccdc", "float64_multi_array"]
+JointField = Literal["position", "velocity", "effort"]
+Kind = Literal["double", "integer", "string", "bool", "double_array", "string_array"]
+
+LAWS: tuple[LawName, ...] = get_args(LawName)
+ESO_KINDS: tuple[EsoKind, ...] = get_args(EsoKind)
+
+#: the largest plant order the derivation handles within budget on the project's machine
+#: (2 cores, 24 GiB): n = 7 derives in about 8 s and 0.4 GiB; n = 8 took 59 s and 3.7 GiB,
+#: the DAG growing 4-5x per order (bench/perf.py, section 2, measures it)
+MAX_ORDER = 7
+
+#: YAML budgets (see the module docstring)
+MAX_CONFIG_BYTES = 1 << 20
+MAX_YAML_NODES = 100_000
+MAX_YAML_DEPTH = 32
+#: the longest ``--set`` value accepted
+MAX_OVERRIDE_CHARS = 100_000
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Param:
     """Declaration of one parameter.
 
-    ``length`` is ``"n"`` for one value per state channel, an int for a fixed length,
-    or ``None`` for scalars. ``lo``/``hi`` bound every element (inclusive unless
-    ``lo_open``); ``choices`` restricts strings.
+    ``length`` is ``"n"`` for one value per state channel, an int for a fixed length, or
+    None for scalars. ``lo``/``hi`` bound every element (inclusive unless ``lo_open``);
+    ``choices`` restricts strings. ``default`` is a fixed default; ``derived`` computes
+    one from the other (already validated) parameters. An optional parameter without
+    either is unset (e.g. ``plant.u_max``: no actuator limit). ``expression`` strings
+    accept a number too (``--set reference.x1d=0``).
     """
 
     name: str
-    kind: str  # double | integer | string | bool | double_array | string_array
+    kind: Kind
     description: str
     lo: float = -math.inf
     hi: float = math.inf
     lo_open: bool = False
-    length: str | int | None = None
+    length: Literal["n"] | int | None = None
     default: Any = None
-    required: bool = True
+    derived: Callable[[Mapping[str, Any]], Any] | None = None
+    required: bool = False
     read_only: bool = False
     choices: tuple[str, ...] = ()
+    expression: bool = False
 
     def range_text(self) -> str:
         if self.choices:
             return "one of " + ", ".join(self.choices)
         if self.kind in ("string", "string_array", "bool"):
-            return self.kind
+            return "an expression" if self.expression else self.kind
         left = "(" if self.lo_open else "["
         return f"{left}{self.lo:g}, {self.hi:g}]"
 
 
-def _p(*args: Any, **kwargs: Any) -> Param:
-    return Param(*args, **kwargs)
+def _zeros(p: Mapping[str, Any]) -> tuple[float, ...]:
+    return (0.0,) * int(p["plant.order"])
 
 
 #: every parameter of an example, declared once (``plant.constants.*`` is a pattern)
 SCHEMA: tuple[Param, ...] = (
-    _p("dt_s", "double", "control period: ESO and law sampled, input held (ZOH) [s]", 1e-7, 1.0, True),
-    _p("duration_s", "double", "length of a run [s]", 1e-6, 1e6, True),
-    _p("plant.order", "integer", "plant order n (number of states)", 1, 12, read_only=True),
-    _p("plant.mu", "string_array", "mu_i(x1..xi) of eq. (1): gain on x_{i+1} (on u for i = n)",
-       length="n", read_only=True),
-    _p("plant.G", "string_array", "G_i(x1..xi) of eq. (1): known drift of channel i",
-       length="n", read_only=True),
-    _p("plant.delta", "string_array",
-       "Delta_i(x, t) of eq. (1): true lumped disturbance (simulation only, unknown to the controller)",
-       length="n", read_only=True),
-    _p("plant.x0", "double_array", "initial state x(0) [state units]", -1e9, 1e9, length="n"),
-    _p("plant.k_c", "double_array", "state constraints |x_i| <= k_ci [state units]", 0.0, 1e12,
-       lo_open=True, length="n"),
-    _p("plant.units", "string_array", "unit of each state, for figures (empty: dimensionless)",
-       length="n", required=False),
-    _p("plant.substeps", "integer", "RK4 steps of the continuous plant per control period", 1, 10000,
-       default=4, required=False),
-    _p("reference.x1d", "string", "desired output trajectory x1d(t), an expression in t",
-       read_only=True),
-    _p("eso.kind", "string_array",
-       "observer per channel: eso2 = eq. (4), eso3 = position-only eq. (34) (uses x_{i-1}), none",
-       length="n", choices=ESO_KINDS, read_only=True),
-    _p("eso.omega", "double_array", "observer bandwidth omega_i (0 for channels without ESO) [rad/s]",
-       0.0, 1e7, length="n"),
-    _p("eso.l", "double_array", "l1, l2 of the Hurwitz polynomial s^2 + l1 s + l2 (eso2)", 0.0, 1e4,
-       lo_open=True, length=2, default=[2.0, 1.0], required=False),
-    _p("eso.l_position", "double_array",
-       "l1, l2, l3 of the Hurwitz polynomial s^3 + l1 s^2 + l2 s + l3 (eso3)", 0.0, 1e4, lo_open=True,
-       length=3, default=[3.0, 3.0, 1.0], required=False),
-    _p("eso.xhat0", "double_array", "initial state estimates x_hat_i(0) (default: x(0)) [state units]",
-       -1e9, 1e9, length="n", required=False),
-    _p("eso.xe0", "double_array", "initial disturbance estimates xe_hat_i(0) (default: 0)",
-       -1e9, 1e9, length="n", required=False),
-    _p("controller.law", "string", "control law the controller runs", choices=LAWS, default="sccdc",
-       required=False),
-    _p("controller.backend", "string",
-       "how the derived law is evaluated: python (generated straight-line Python) or native (the same "
-       "program compiled as C, bitwise equal, needs a C compiler)", choices=("python", "native"),
-       default="python", required=False, read_only=True),
-    _p("sccdc.k", "double_array", "SCCDC feedback gains k_i of eqs. (10), (14), (21)", 0.0, 1e9,
-       lo_open=True, length="n"),
-    _p("sccdc.b", "double_array", "SCCDC BLF weights b_i of eqs. (8), (12), (19)", 0.0, 1e9,
-       lo_open=True, length="n"),
-    _p("sccdc.L", "double_array", "SCCDC barriers L_i on z_i [state units]", 0.0, 1e12,
-       lo_open=True, length="n"),
-    _p("fnrcdc.k", "double_array", "FNRCDC feedback gains k_i", 0.0, 1e9, lo_open=True, length="n"),
-    _p("flc.k", "double_array", "FLC feedback gains k_i", 0.0, 1e9, lo_open=True, length="n"),
-    _p("rfc.k", "double_array", "RFC linear feedback gains k_i", 0.0, 1e9, lo_open=True, length="n"),
-    _p("pi.kp", "double", "PI proportional gain on e = x1d - x1", 0.0, 1e9, default=0.0, required=False),
-    _p("pi.ki", "double", "PI integral gain on e = x1d - x1", 0.0, 1e9, default=0.0, required=False),
+    Param(name="dt_s", kind="double", lo=1e-7, hi=1.0, lo_open=True, required=True,
+          description="control period: ESO and law sampled, input held (ZOH) [s]"),
+    Param(name="duration_s", kind="double", lo=1e-6, hi=1e6, lo_open=True, required=True,
+          description="length of a run [s]"),
+    Param(name="plant.order", kind="integer", lo=1, hi=MAX_ORDER, required=True, read_only=True,
+          description=f"plant order n (number of states); at most {MAX_ORDER}, the order whose law "
+                      "derives within 60 s and 2 GiB on a 2-core machine"),
+    Param(name="plant.mu", kind="string_array", length="n", required=True, read_only=True, expression=True,
+          description="mu_i(x1..xi) of eq. (1): gain on x_{i+1} (on u for i = n)"),
+    Param(name="plant.G", kind="string_array", length="n", required=True, read_only=True, expression=True,
+          description="G_i(x1..xi) of eq. (1): known drift of channel i"),
+    Param(name="plant.delta", kind="string_array", length="n", required=True, read_only=True, expression=True,
+          description="Delta_i(x, t) of eq. (1): true lumped disturbance (simulation only, unknown to the "
+                      "controller)"),
+    Param(name="plant.x0", kind="double_array", lo=-1e9, hi=1e9, length="n", required=True,
+          description="initial state x(0) [state units]"),
+    Param(name="plant.k_c", kind="double_array", lo=0.0, hi=1e12, lo_open=True, length="n", required=True,
+          description="state constraints |x_i| <= k_ci [state units]"),
+    Param(name="plant.units", kind="string_array", length="n", derived=lambda p: ("",) * int(p["plant.order"]),
+          description="unit of each state, for figures (empty: dimensionless)"),
+    Param(name="plant.substeps", kind="integer", lo=1, hi=10000, default=4,
+          description="RK4 steps of the continuous plant per control period"),
+    Param(name="plant.u_max", kind="double", lo=0.0, hi=1e12, lo_open=True,
+          description="actuator limit |u| <= u_max, applied by the plant (unset: unlimited, as in the paper)"),
+    Param(name="plant.du_max", kind="double", lo=0.0, hi=1e15, lo_open=True,
+          description="actuator rate limit |du/dt| <= du_max [input units/s] (unset: unlimited)"),
+    Param(name="plant.noise_std", kind="double_array", lo=0.0, hi=1e9, length="n", derived=_zeros,
+          description="standard deviation of the white measurement noise on each x_i [state units]; the "
+                      "observer and the law see x + noise, the metrics the true x"),
+    Param(name="plant.noise_seed", kind="integer", lo=0, hi=2**32 - 1, default=0,
+          description="seed of the measurement noise"),
+    Param(name="plant.engine", kind="string", choices=get_args(Engine), default="model", read_only=True,
+          description="the true plant: model = eq. (1) with plant.delta (RK4), mujoco = the MJCF model of "
+                      "mujoco.model stepped by MuJoCo"),
+    Param(name="reference.x1d", kind="string", required=True, read_only=True, expression=True,
+          description="desired output trajectory x1d(t), an expression in t"),
+    Param(name="reference.fade_s", kind="double", lo=0.0, hi=1e6, default=0.0, read_only=True,
+          description="smooth start: x1d is multiplied by a ramp rising over fade_s whose first n "
+                      "derivatives vanish at t = 0 (0: off) [s]"),
+    Param(name="eso.kind", kind="string_array", length="n", choices=ESO_KINDS, required=True, read_only=True,
+          description="observer per channel: eso2 = eq. (4), eso3 = position-only eq. (34) (uses x_{i-1}), none"),
+    Param(name="eso.omega", kind="double_array", lo=0.0, hi=1e7, length="n", required=True,
+          description="observer bandwidth omega_i (0 for channels without ESO) [rad/s]"),
+    Param(name="eso.l", kind="double_array", lo=0.0, hi=1e4, lo_open=True, length=2, default=(2.0, 1.0),
+          description="l1, l2 of the Hurwitz polynomial s^2 + l1 s + l2 (eso2)"),
+    Param(name="eso.l_position", kind="double_array", lo=0.0, hi=1e4, lo_open=True, length=3,
+          default=(3.0, 3.0, 1.0),
+          description="l1, l2, l3 of the Hurwitz polynomial s^3 + l1 s^2 + l2 s + l3 (eso3)"),
+    Param(name="eso.xhat0", kind="double_array", lo=-1e9, hi=1e9, length="n", derived=lambda p: p["plant.x0"],
+          description="initial state estimates x_hat_i(0) (default: x(0)) [state units]"),
+    Param(name="eso.xe0", kind="double_array", lo=-1e9, hi=1e9, length="n", derived=_zeros,
+          description="initial disturbance estimates xe_hat_i(0) (default: 0)"),
+    Param(name="eso.innovation_limit", kind="double_array", lo=0.0, hi=1e12, lo_open=True, length="n",
+          derived=lambda p: tuple(0.05 * k for k in p["plant.k_c"]),
+          description="controller: observer health; |x_i - x_hat_i| beyond this (default 0.05 k_ci) means the "
+                      "observer diverges, and the controller falls back to FLC (no disturbance compensation)"),
+    Param(name="controller.law", kind="string", choices=LAWS, default="sccdc",
+          description="control law the controller runs"),
+    Param(name="controller.backend", kind="string", choices=get_args(Backend), default="python", read_only=True,
+          description="how the derived law is evaluated: python (generated straight-line Python) or native "
+                      "(the same program compiled as C, bitwise equal, needs a C compiler)"),
+    Param(name="sccdc.k", kind="double_array", lo=0.0, hi=1e9, lo_open=True, length="n", required=True,
+          description="SCCDC feedback gains k_i of eqs. (10), (14), (21)"),
+    Param(name="sccdc.b", kind="double_array", lo=0.0, hi=1e9, lo_open=True, length="n", required=True,
+          description="SCCDC BLF weights b_i of eqs. (8), (12), (19)"),
+    Param(name="sccdc.L", kind="double_array", lo=0.0, hi=1e12, lo_open=True, length="n", required=True,
+          description="SCCDC barriers L_i on z_i [state units]"),
+    Param(name="fnrcdc.k", kind="double_array", lo=0.0, hi=1e9, lo_open=True, length="n", required=True,
+          description="FNRCDC feedback gains k_i"),
+    Param(name="flc.k", kind="double_array", lo=0.0, hi=1e9, lo_open=True, length="n", required=True,
+          description="FLC feedback gains k_i"),
+    Param(name="rfc.k", kind="double_array", lo=0.0, hi=1e9, lo_open=True, length="n", required=True,
+          description="RFC linear feedback gains k_i"),
+    Param(name="pi.kp", kind="double", lo=0.0, hi=1e9, default=0.0,
+          description="PI proportional gain on e = x1d - x1"),
+    Param(name="pi.ki", kind="double", lo=0.0, hi=1e9, default=0.0,
+          description="PI integral gain on e = x1d - x1"),
     # -- the ROS stack (ignored by the offline tools) ---------------------------------
-    _p("timing.mode", "string",
-       "lockstep: the plant advances one dt_s per command, publishing /clock (deterministic); "
-       "realtime: the plant integrates on a wall-clock timer of period dt_s",
-       choices=("lockstep", "realtime"), default="lockstep", required=False),
-    _p("lockstep.retry_s", "double", "wall time without a command before the plant re-sends its state [s]",
-       1e-3, 60.0, default=0.5, required=False),
-    _p("lockstep.wait", "bool",
-       "each node publishes its first sample only once every publisher of it is matched "
-       "with its expected subscribers (plant, ESO, controller, and the recorder when lockstep.recorder)",
-       default=True, required=False),
-    _p("lockstep.recorder", "bool", "lockstep: a recorder subscribes to every stack topic",
-       default=False, required=False),
-    _p("bag.path", "string", "recorder: directory of the bag to write (must not exist)", default="",
-       required=False),
-    _p("bag.storage", "string", "recorder: rosbag2 storage format", choices=("mcap", "sqlite3"),
-       default="mcap", required=False),
-    _p("bag.split_s", "double", "recorder: sim-time length of one bag split [s]", 1e-3, 1e9, default=1.0,
-       required=False),
-    _p("bag.expect_samples", "integer",
-       "recorder: stop once this many plant samples (and what answers them) are recorded; 0: run until "
-       "stopped", 0, 10**12, default=0, required=False),
-    _p("report.first_figure", "integer", "number of the first figure of compare/report (the paper's "
-       "numbering: 1 for Example 1, 8 for Example 2)", 1, 999, default=1, required=False),
-    _p("sweep.duration_s", "double", "sweep: length of each run [s] (default: duration_s)", 1e-6, 1e6,
-       required=False),
-    _p("sweep.x0_lo", "double_array", "sweep: lower corner of the box initial states are drawn from",
-       -1e9, 1e9, length="n", required=False),
-    _p("sweep.x0_hi", "double_array", "sweep: upper corner of the box initial states are drawn from",
-       -1e9, 1e9, length="n", required=False),
-    _p("sweep.xe0_lo", "double_array", "sweep: lower bound of the initial disturbance-estimate error",
-       -1e9, 1e9, length="n", required=False),
-    _p("sweep.xe0_hi", "double_array", "sweep: upper bound of the initial disturbance-estimate error",
-       -1e9, 1e9, length="n", required=False),
-    _p("supervisor.margin", "double",
-       "safety supervisor: trip once some |x_i| > (1 - margin) k_ci (0: at the constraint itself)", 0.0, 0.99,
-       default=0.0, required=False),
-    _p("lockstep.supervisor", "bool", "lockstep: a safety supervisor subscribes to the plant state",
-       default=False, required=False),
-    _p("eso.innovation_limit", "double_array",
-       "controller: observer health; |x_i - x_hat_i| beyond this (default 0.05 k_ci) means the observer "
-       "diverges, and the controller falls back to FLC (no disturbance compensation)", 0.0, 1e12,
-       lo_open=True, length="n", required=False),
-    _p("watchdog.deadline_periods", "double",
-       "controller, real time: plant/state and eso/estimate are stale after this many periods without a "
-       "sample (the deadline QoS of both topics, offered by their publishers)", 1.0, 1e6, default=10.0,
-       required=False),
-    _p("watchdog.max_age_periods", "double",
-       "controller, real time: a state stamped more than this many periods before its arrival is stale "
-       "(stamps are the plant's wall clock: needs synchronized clocks across hosts); 0 disables",
-       0.0, 1e6, default=10.0, required=False),
-    _p("watchdog.lease_s", "double",
-       "liveliness lease of plant/state and eso/estimate (AUTOMATIC): a publisher silent for this long, "
-       "e.g. a frozen or killed process, has lost liveliness [s]", 1e-3, 3600.0, default=0.5, required=False),
-    _p("watchdog.safe_mode", "string",
-       "controller: command while the inputs are stale; hold = the last command the law computed from "
-       "fresh data, zero = u = 0 (the real-time plant then also applies u = 0 when commands stop "
-       "for watchdog.deadline_periods, as a drive's command timeout would)", choices=("hold", "zero"),
-       default="hold", required=False),
-    _p("watchdog.recover_samples", "integer",
-       "controller: fresh samples with no stale event among them before leaving safe mode (then the "
-       "feasibility check at the current sample must pass too)", 1, 10**6, default=10, required=False),
-    _p("watchdog.recover_z_fraction", "double",
-       "controller: leave safe mode only where every |z_i| <= this fraction of L_i (the BLF gain "
-       "1/(L_i^2 - z_i^2) is moderate there)", 0.0, 1.0, True, default=0.5, required=False),
-    _p("gate.max_abs", "double", "input gate: largest magnitude accepted in any incoming value", 1.0, 1e300,
-       default=1e9, required=False),
-    _p("gate.expected_publishers", "integer",
-       "controller: act only while plant/state and eso/estimate each have exactly this many publishers "
-       "(a second one is a forged source); 0 disables the check", 0, 64, default=1, required=False),
-    _p("diagnostics.period_s", "double", "controller: sim-time period of /diagnostics [s]", 1e-4, 1e3,
-       default=0.1, required=False),
-    _p("diagnostics.warn_margin", "double",
-       "controller: WARN when a margin k_ci - |x_i| falls below this fraction of k_ci", 0.0, 1.0,
-       default=0.05, required=False),
+    Param(name="timing.mode", kind="string", choices=get_args(TimingMode), default="lockstep",
+          description="lockstep: the plant advances one dt_s per command, publishing /clock (deterministic); "
+                      "realtime: the plant integrates on a wall-clock timer of period dt_s"),
+    Param(name="lockstep.retry_s", kind="double", lo=1e-3, hi=60.0, default=0.5,
+          description="wall time without a command before the plant re-sends its state [s]"),
+    Param(name="lockstep.wait", kind="bool", default=True,
+          description="each node publishes its first sample only once every publisher of it is matched with its "
+                      "expected subscribers (plant, ESO, controller, and the recorder when lockstep.recorder)"),
+    Param(name="lockstep.recorder", kind="bool", default=False,
+          description="lockstep: a recorder subscribes to every stack topic"),
+    Param(name="bag.path", kind="string", default="",
+          description="recorder: directory of the bag to write (must not exist)"),
+    Param(name="bag.storage", kind="string", choices=get_args(Storage), default="mcap",
+          description="recorder: rosbag2 storage format"),
+    Param(name="bag.split_s", kind="double", lo=1e-3, hi=1e9, default=1.0,
+          description="recorder: length of one bag split, in the bag's time base [s]"),
+    Param(name="bag.expect_samples", kind="integer", lo=0, hi=10**12, derived=lambda p: 0,
+          description="recorder: stop once this many plant samples (and what answers them) are recorded; 0: "
+                      "run until stopped (the launch file sets duration_s / dt_s + 1)"),
+    Param(name="report.first_figure", kind="integer", lo=1, hi=999, default=1,
+          description="number of the first figure of compare/report (the paper's numbering: 1 for Example 1, "
+                      "8 for Example 2)"),
+    Param(name="sweep.duration_s", kind="double", lo=1e-6, hi=1e6, lo_open=True, derived=lambda p: p["duration_s"],
+          description="sweep: length of each run [s] (default: duration_s)"),
+    Param(name="sweep.x0_lo", kind="double_array", lo=-1e9, hi=1e9, length="n", derived=lambda p: p["plant.x0"],
+          description="sweep: lower corner of the box initial states are drawn from"),
+    Param(name="sweep.x0_hi", kind="double_array", lo=-1e9, hi=1e9, length="n", derived=lambda p: p["plant.x0"],
+          description="sweep: upper corner of the box initial states are drawn from"),
+    Param(name="sweep.xe0_lo", kind="double_array", lo=-1e9, hi=1e9, length="n", derived=_zeros,
+          description="sweep: lower bound of the initial disturbance-estimate error"),
+    Param(name="sweep.xe0_hi", kind="double_array", lo=-1e9, hi=1e9, length="n", derived=_zeros,
+          description="sweep: upper bound of the initial disturbance-estimate error"),
+    Param(name="supervisor.enabled", kind="bool", default=False,
+          description="a safety supervisor runs: plant and controller honour its stop (from exactly one "
+                      "publisher), and in lockstep it subscribes to the plant state"),
+    Param(name="supervisor.margin", kind="double", lo=0.0, hi=0.99, default=0.0,
+          description="safety supervisor: trip once some |x_i| > (1 - margin) k_ci (0: at the constraint itself)"),
+    Param(name="watchdog.deadline_periods", kind="double", lo=1.0, hi=1e6, default=10.0,
+          description="controller, real time: plant/state and eso/estimate are stale after this many periods "
+                      "without a sample (the deadline QoS of both topics, offered by their publishers)"),
+    Param(name="watchdog.max_age_periods", kind="double", lo=0.0, hi=1e6, default=10.0,
+          description="controller, real time: a state stamped more than this many periods before its arrival is "
+                      "stale (stamps are the plant's wall clock: needs synchronized clocks across hosts); 0 disables"),
+    Param(name="watchdog.lease_s", kind="double", lo=1e-3, hi=3600.0, default=0.5,
+          description="liveliness lease of plant/state and eso/estimate (AUTOMATIC): a publisher silent for this "
+                      "long, e.g. a frozen or killed process, has lost liveliness [s]"),
+    Param(name="watchdog.safe_mode", kind="string", choices=get_args(SafeMode), default="hold",
+          description="command while the inputs are stale or a source is untrusted; hold = the last command the "
+                      "law computed from trusted, fresh data, zero = u = 0 (the real-time plant also applies u = 0 "
+                      "when commands stop for watchdog.deadline_periods, as a drive's command timeout would)"),
+    Param(name="watchdog.recover_samples", kind="integer", lo=1, hi=10**6, default=10,
+          description="controller: fresh samples with no stale event among them before leaving safe mode (then "
+                      "the feasibility check at the current sample must pass too)"),
+    Param(name="watchdog.recover_z_fraction", kind="double", lo=0.0, hi=1.0, lo_open=True, default=0.5,
+          description="controller: leave safe mode only where every |z_i| <= this fraction of L_i (the BLF gain "
+                      "1/(L_i^2 - z_i^2) is moderate there)"),
+    Param(name="gate.max_abs", kind="double", lo=1.0, hi=1e300, default=1e9,
+          description="input gate: largest magnitude accepted in any incoming value"),
+    Param(name="gate.expected_publishers", kind="integer", lo=0, hi=64, default=1,
+          description="every node acts on an input topic only while it has exactly this many publishers (a "
+                      "second one is a forged source); 0 disables the check"),
+    Param(name="diagnostics.period_s", kind="double", lo=1e-4, hi=1e3, default=0.1,
+          description="sim-time period of the nodes' /diagnostics [s]"),
+    Param(name="diagnostics.warn_margin", kind="double", lo=0.0, hi=1.0, default=0.05,
+          description="controller: WARN when a margin k_ci - |x_i| falls below this fraction of k_ci"),
 )
 
 CONSTANT_PREFIX = "plant.constants."
 CONSTANT_PARAM = Param(
-    "plant.constants.<name>", "double", "named plant constant usable in plant expressions",
-    -1e12, 1e12, read_only=True,
+    name="plant.constants.<name>", kind="double", lo=-1e12, hi=1e12, read_only=True,
+    description="named plant constant usable in plant expressions",
 )
 SWEEP_CONSTANT_PREFIX = "sweep.constants."
 SWEEP_CONSTANT_PARAM = Param(
-    "sweep.constants.<name>", "double_array",
-    "sweep: [lo, hi] the true plant's constant <name> is drawn from (the controller keeps the nominal)",
-    -1e12, 1e12, length=2, required=False,
+    name="sweep.constants.<name>", kind="double_array", lo=-1e12, hi=1e12, length=2,
+    description="sweep: [lo, hi] the true plant's constant <name> is drawn from (the controller keeps the nominal)",
 )
+PATTERNS = (CONSTANT_PARAM, SWEEP_CONSTANT_PARAM)
 _BY_NAME = {p.name: p for p in SCHEMA}
-_IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 _RESERVED = {"t", "pi", "e", "u"}
 
 
@@ -217,9 +272,12 @@ def declaration(name: str) -> Param:
         return SWEEP_CONSTANT_PARAM
     close = difflib.get_close_matches(name, list(_BY_NAME), n=3)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
-    raise ConfigError(f"unknown parameter {name!r}{hint}")
+    raise ConfigError(f"unknown parameter {name[:200]!r}{hint}")
 
 
+# ------------------------------------------------------------------------------------
+# YAML with budgets
+# ------------------------------------------------------------------------------------
 class _Loader(yaml.SafeLoader):
     """Safe YAML with YAML 1.2 floats: ``1e-6`` is a number, as in ROS 2's own parser.
 
@@ -234,42 +292,120 @@ _Loader.add_implicit_resolver(
 )
 
 
-def _yaml(text: str) -> Any:
-    return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+def _check_tree(root: yaml.Node, where: str) -> None:
+    """Refuse recursive aliases, duplicate keys, deep nesting and large expansions."""
+    sizes: dict[int, int] = {}
+    active: set[int] = set()
+
+    def visit(node: yaml.Node, depth: int) -> int:
+        key = id(node)
+        if key in sizes:
+            return sizes[key]
+        if key in active:
+            raise ConfigError(f"{where}: recursive YAML: an alias at line {node.start_mark.line + 1} refers to "
+                              "the node that contains it")
+        if depth > MAX_YAML_DEPTH:
+            raise ConfigError(f"{where}: YAML nested deeper than {MAX_YAML_DEPTH} levels (line "
+                              f"{node.start_mark.line + 1}); a params file needs a few")
+        active.add(key)
+        total = 1
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[tuple[str, str], int] = {}
+            for k, v in node.value:
+                if isinstance(k, yaml.ScalarNode):
+                    ident = (k.tag, k.value)
+                    if ident in seen:
+                        raise ConfigError(
+                            f"{where}: duplicate key {k.value[:100]!r} at lines {seen[ident]} and "
+                            f"{k.start_mark.line + 1}; YAML would keep only the last value")
+                    seen[ident] = k.start_mark.line + 1
+                total += visit(k, depth + 1) + visit(v, depth + 1)
+        elif isinstance(node, yaml.SequenceNode):
+            for v in node.value:
+                total += visit(v, depth + 1)
+        if total > MAX_YAML_NODES:
+            raise ConfigError(f"{where}: YAML expands to more than {MAX_YAML_NODES} nodes (anchors and aliases "
+                              "multiply it); refused")
+        active.discard(key)
+        sizes[key] = total
+        return total
+
+    visit(root, 0)
+
+
+def load_yaml(text: str, where: str) -> Any:
+    """Parse YAML text safely within the budgets of this module (see its docstring)."""
+    if len(text) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"{where}: {len(text)} characters of YAML; the limit is {MAX_CONFIG_BYTES}")
+    loader = _Loader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_tree(node, where)
+        return loader.construct_document(node)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{where}: not valid YAML: {str(exc)[:500]}") from None
+    except RecursionError:
+        raise ConfigError(f"{where}: YAML nested too deeply to parse") from None
+    finally:
+        loader.dispose()
+
+
+def read_text_file(path: str | Path, what: str, limit: int = MAX_CONFIG_BYTES) -> str:
+    """A UTF-8 text file's content, with an error naming the file for every way it can fail."""
+    p = Path(path)
+    try:
+        if p.is_dir():
+            raise ConfigError(f"{p}: is a directory; expected a {what}")
+        size = p.stat().st_size
+        if size > limit:
+            raise ConfigError(f"{p}: {size} bytes; a {what} is at most {limit} bytes")
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such {what}") from None
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read the {what}: {exc.strerror or exc}") from None
+    if b"\x00" in data:
+        raise ConfigError(f"{p}: holds NUL bytes, so it is not a text file (UTF-16 or binary?); expected a "
+                          f"UTF-8 {what}")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not UTF-8 text (byte {exc.start}); expected a UTF-8 {what}") from None
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Any], where: str) -> None:
     if isinstance(value, Mapping):
         for key, sub in value.items():
             if not isinstance(key, str):
-                raise ConfigError(f"{where}: non-string key {key!r} under {prefix or 'ros__parameters'}")
+                raise ConfigError(f"{where}: non-string key {key!r:.100} under {prefix or 'ros__parameters'}")
             _flatten(f"{prefix}.{key}" if prefix else key, sub, out, where)
     else:
         out[prefix] = value
 
 
-def read_params_file(path: str | Path) -> dict[str, Any]:
-    """Flat ``{dotted name: raw value}`` of a ROS 2 params file, merged over its node blocks."""
-    p = Path(path)
-    try:
-        doc = _yaml(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: no such config file") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+def parse_params_text(text: str, where: str) -> dict[str, Any]:
+    """Flat ``{dotted name: raw value}`` of ROS 2 params-file text, merged over its node blocks."""
+    doc = load_yaml(text, where)
     if not isinstance(doc, Mapping) or not doc:
-        raise ConfigError(f"{p}: expected node blocks such as '/**: {{ros__parameters: ...}}'")
+        raise ConfigError(f"{where}: expected node blocks such as '/**: {{ros__parameters: ...}}'")
     flat: dict[str, Any] = {}
     for node, block in doc.items():
         if not isinstance(block, Mapping) or set(block) != {"ros__parameters"}:
-            raise ConfigError(f"{p}: block {node!r} must hold exactly one key, ros__parameters")
+            raise ConfigError(f"{where}: block {str(node)[:100]!r} must hold exactly one key, ros__parameters")
         part: dict[str, Any] = {}
-        _flatten("", block["ros__parameters"], part, str(p))
+        _flatten("", block["ros__parameters"], part, where)
         for name, value in part.items():
             if name in flat and flat[name] != value:
-                raise ConfigError(f"{p}: parameter {name!r} is set differently in two node blocks")
+                raise ConfigError(f"{where}: parameter {name!r} is set differently in two node blocks")
             flat[name] = value
     return flat
+
+
+def read_params_file(path: str | Path) -> dict[str, Any]:
+    """Flat ``{dotted name: raw value}`` of a ROS 2 params file, merged over its node blocks."""
+    return parse_params_text(read_text_file(path, "params file"), str(path))
 
 
 def set_args(sets: Sequence[str]) -> list[str]:
@@ -280,27 +416,45 @@ def set_args(sets: Sequence[str]) -> list[str]:
 def parse_override(text: str) -> tuple[str, Any]:
     """``NAME=VALUE`` of ``--set``, the value parsed as YAML (``[0.1, 2]``, ``3e-4``)."""
     if "=" not in text:
-        raise ConfigError(f"--set {text!r}: expected NAME=VALUE, e.g. sccdc.k=[40,50]")
+        raise ConfigError(f"--set {text[:200]!r}: expected NAME=VALUE, e.g. sccdc.k=[40,50]")
     name, raw = text.split("=", 1)
     name = name.strip()
-    try:
-        value = _yaml(raw)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"--set {name}: value {raw!r} is not valid YAML: {exc}") from None
+    if len(raw) > MAX_OVERRIDE_CHARS:
+        raise ConfigError(f"--set {name[:200]}: a value of {len(raw)} characters; at most {MAX_OVERRIDE_CHARS}")
     declaration(name)
+    value = load_yaml(raw, f"--set {name}")
     return name, value
 
 
+# ------------------------------------------------------------------------------------
+# validation
+# ------------------------------------------------------------------------------------
 def _check_number(decl: Param, value: Any, label: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{label} = {value!r}: expected a number in {decl.range_text()}")
-    v = float(value)
+        raise ConfigError(f"{label} = {value!r:.200}: expected a number in {decl.range_text()}")
+    try:
+        v = float(value)
+    except OverflowError:
+        raise ConfigError(f"{label}: an integer of {len(str(abs(value)))} digits is beyond any float; valid "
+                          f"range {decl.range_text()}") from None
     if not math.isfinite(v):
         raise ConfigError(f"{label} = {value!r}: not finite; valid range {decl.range_text()}")
     below = v <= decl.lo if decl.lo_open else v < decl.lo
     if below or v > decl.hi:
         raise ConfigError(f"{label} = {value!r} is outside the valid range {decl.range_text()}")
     return v
+
+
+def _check_string(decl: Param, value: Any, label: str) -> str:
+    if decl.expression and isinstance(value, (int, float)) and not isinstance(value, bool):
+        _check_number(Param(name=label, kind="double", description=""), value, label)
+        return repr(value)
+    if not isinstance(value, str):
+        raise ConfigError(f"{label} = {value!r:.200}: expected " + ("an expression (text or a number)"
+                                                                    if decl.expression else "a string"))
+    if decl.choices and value not in decl.choices:
+        raise ConfigError(f"{label} = {value[:200]!r}: expected {decl.range_text()}")
+    return value
 
 
 def check_value(decl: Param, name: str, value: Any, n: int | None) -> Any:
@@ -310,35 +464,24 @@ def check_value(decl: Param, name: str, value: Any, n: int | None) -> Any:
         return _check_number(decl, value, name)
     if kind == "integer":
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{name} = {value!r}: expected an integer in {decl.range_text()}")
+            raise ConfigError(f"{name} = {value!r:.200}: expected an integer in {decl.range_text()}")
         _check_number(decl, value, name)
         return int(value)
     if kind == "bool":
         if not isinstance(value, bool):
-            raise ConfigError(f"{name} = {value!r}: expected true or false")
+            raise ConfigError(f"{name} = {value!r:.200}: expected true or false")
         return value
     if kind == "string":
-        if not isinstance(value, str):
-            raise ConfigError(f"{name} = {value!r}: expected a string")
-        if decl.choices and value not in decl.choices:
-            raise ConfigError(f"{name} = {value!r}: expected {decl.range_text()}")
-        return value
+        return _check_string(decl, value, name)
     if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{name} = {value!r}: expected a list")
+        raise ConfigError(f"{name} = {value!r:.200}: expected a list")
     want = n if decl.length == "n" else decl.length
     if want is not None and len(value) != want:
         what = f"the plant order n = {n}" if decl.length == "n" else str(want)
         raise ConfigError(f"{name} has {len(value)} elements; expected {what}")
     if kind == "double_array":
         return tuple(_check_number(decl, v, f"{name}[{i}]") for i, v in enumerate(value))
-    out = []
-    for i, v in enumerate(value):
-        if not isinstance(v, str):
-            raise ConfigError(f"{name}[{i}] = {v!r}: expected a string")
-        if decl.choices and v not in decl.choices:
-            raise ConfigError(f"{name}[{i}] = {v!r}: expected {decl.range_text()}")
-        out.append(v)
-    return tuple(out)
+    return tuple(_check_string(decl, v, f"{name}[{i}]") for i, v in enumerate(value))
 
 
 def validate(raw: Mapping[str, Any], source: str = "<config>") -> dict[str, Any]:
@@ -350,44 +493,235 @@ def validate(raw: Mapping[str, Any], source: str = "<config>") -> dict[str, Any]
         raise ConfigError(f"{source}: missing required parameter 'plant.order'")
     n = check_value(_BY_NAME["plant.order"], "plant.order", order_raw, None)
     out: dict[str, Any] = {}
+    derived: list[Param] = []
     for decl in SCHEMA:
-        if decl.name in raw:
+        if decl.name in raw and raw[decl.name] is not None:
             out[decl.name] = check_value(decl, decl.name, raw[decl.name], n)
         elif decl.required:
-            raise ConfigError(
-                f"{source}: missing required parameter {decl.name!r} ({decl.description})"
-            )
+            raise ConfigError(f"{source}: missing required parameter {decl.name!r} ({decl.description})")
         elif decl.default is not None:
             out[decl.name] = check_value(decl, decl.name, decl.default, n)
+        elif decl.derived is not None:
+            derived.append(decl)
+    for decl in derived:  # from values validated above
+        out[decl.name] = check_value(decl, decl.name, decl.derived(out), n)  # type: ignore[misc]
     for name, value in raw.items():
         if name.startswith(CONSTANT_PREFIX):
             short = name[len(CONSTANT_PREFIX):]
-            if not _IDENT.match(short) or short in _RESERVED or re.fullmatch(r"x\d+", short):
-                raise ConfigError(
-                    f"{name}: constant names must be identifiers other than t, u, pi, e and x1..xn"
-                )
+            if not _IDENT.fullmatch(short) or short in _RESERVED or re.fullmatch(r"x\d+", short):
+                raise ConfigError(f"{name[:200]!r}: constant names must be identifiers of at most 64 "
+                                  "characters other than t, u, pi, e and x1..xn")
             out[name] = check_value(CONSTANT_PARAM, name, value, n)
         elif name.startswith(SWEEP_CONSTANT_PREFIX):
+            short = name[len(SWEEP_CONSTANT_PREFIX):]
+            if CONSTANT_PREFIX + short not in raw:
+                raise ConfigError(f"{name[:200]}: {short!r} is not a plant constant (plant.constants.{short[:64]} "
+                                  "is not set); a sweep draws only constants the plant has")
             out[name] = check_value(SWEEP_CONSTANT_PARAM, name, value, n)
-    out.setdefault("eso.xhat0", out["plant.x0"])
-    out.setdefault("eso.xe0", (0.0,) * n)
-    out.setdefault("plant.units", ("",) * n)
-    out.setdefault("eso.innovation_limit", tuple(0.05 * k for k in out["plant.k_c"]))
-    out.setdefault("sweep.duration_s", out["duration_s"])
-    out.setdefault("sweep.x0_lo", out["plant.x0"])
-    out.setdefault("sweep.x0_hi", out["plant.x0"])
-    out.setdefault("sweep.xe0_lo", (0.0,) * n)
-    out.setdefault("sweep.xe0_hi", (0.0,) * n)
     return out
+
+
+# ------------------------------------------------------------------------------------
+# typed views
+# ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PlantView:
+    order: int
+    mu: tuple[str, ...]
+    G: tuple[str, ...]
+    delta: tuple[str, ...]
+    x0: tuple[float, ...]
+    k_c: tuple[float, ...]
+    units: tuple[str, ...]
+    substeps: int
+    u_max: float | None
+    du_max: float | None
+    noise_std: tuple[float, ...]
+    noise_seed: int
+    engine: Engine
+    constants: Mapping[str, float]
+
+    @property
+    def limited(self) -> bool:
+        """Whether the plant limits its input (amplitude or rate)."""
+        return self.u_max is not None or self.du_max is not None
+
+
+@dataclass(frozen=True)
+class ReferenceView:
+    x1d: str
+    fade_s: float
+
+
+@dataclass(frozen=True)
+class EsoView:
+    kind: tuple[EsoKind, ...]
+    omega: tuple[float, ...]
+    l: tuple[float, ...]  # noqa: E741 - the paper's l1, l2
+    l_position: tuple[float, ...]
+    xhat0: tuple[float, ...]
+    xe0: tuple[float, ...]
+    innovation_limit: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class ControllerView:
+    law: LawName
+    backend: Backend
+
+
+@dataclass(frozen=True)
+class SccdcGains:
+    k: tuple[float, ...]
+    b: tuple[float, ...]
+    L: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class FeedbackGains:
+    k: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class PiGains:
+    kp: float
+    ki: float
+
+
+@dataclass(frozen=True)
+class TimingView:
+    mode: TimingMode
+
+
+@dataclass(frozen=True)
+class LockstepView:
+    retry_s: float
+    wait: bool
+    recorder: bool
+
+
+@dataclass(frozen=True)
+class BagView:
+    path: str
+    storage: Storage
+    split_s: float
+    expect_samples: int
+
+
+@dataclass(frozen=True)
+class ReportView:
+    first_figure: int
+
+
+@dataclass(frozen=True)
+class SweepView:
+    duration_s: float
+    x0_lo: tuple[float, ...]
+    x0_hi: tuple[float, ...]
+    xe0_lo: tuple[float, ...]
+    xe0_hi: tuple[float, ...]
+    constants: Mapping[str, tuple[float, float]]
+
+
+@dataclass(frozen=True)
+class SupervisorView:
+    enabled: bool
+    margin: float
+
+
+@dataclass(frozen=True)
+class WatchdogView:
+    deadline_periods: float
+    max_age_periods: float
+    lease_s: float
+    safe_mode: SafeMode
+    recover_samples: int
+    recover_z_fraction: float
+    deadline_s: float  # derived: periods x dt_s
+    max_age_s: float  # derived; 0: the age check is off
+
+
+@dataclass(frozen=True)
+class GateView:
+    max_abs: float
+    expected_publishers: int
+
+
+@dataclass(frozen=True)
+class DiagnosticsView:
+    period_s: float
+    warn_margin: float
+    every: int  # derived: samples between two reports
+
+
+V = TypeVar("V")
+
+
+def _view(cls: type[V], params: Mapping[str, Any], prefix: str, **derived: Any) -> V:
+    kw = {f.name: params.get(f"{prefix}.{f.name}") for f in fields(cls)  # type: ignore[arg-type]
+          if f.name not in derived}
+    return cls(**kw, **derived)
+
+
+#: view attribute of :class:`Config` -> the parameter prefix it reads
+VIEWS: dict[str, str] = {
+    "plant": "plant", "reference": "reference", "eso": "eso", "controller": "controller", "sccdc": "sccdc",
+    "fnrcdc": "fnrcdc", "flc": "flc", "rfc": "rfc", "pi": "pi", "timing": "timing", "lockstep": "lockstep",
+    "bag": "bag", "report": "report", "sweep": "sweep", "supervisor": "supervisor", "watchdog": "watchdog",
+    "gate": "gate", "diagnostics": "diagnostics",
+}
 
 
 @dataclass(frozen=True)
 class Config:
-    """A validated example: flat normalised parameters plus typed views."""
+    """A validated example: flat normalised parameters (what nodes declare) plus typed views."""
 
     params: Mapping[str, Any]
     source: str = "<config>"
     overrides: tuple[str, ...] = field(default=())
+    given_names: frozenset[str] = field(default=frozenset())
+    plant: PlantView = field(init=False, repr=False)
+    reference: ReferenceView = field(init=False, repr=False)
+    eso: EsoView = field(init=False, repr=False)
+    controller: ControllerView = field(init=False, repr=False)
+    sccdc: SccdcGains = field(init=False, repr=False)
+    fnrcdc: FeedbackGains = field(init=False, repr=False)
+    flc: FeedbackGains = field(init=False, repr=False)
+    rfc: FeedbackGains = field(init=False, repr=False)
+    pi: PiGains = field(init=False, repr=False)
+    timing: TimingView = field(init=False, repr=False)
+    lockstep: LockstepView = field(init=False, repr=False)
+    bag: BagView = field(init=False, repr=False)
+    report: ReportView = field(init=False, repr=False)
+    sweep: SweepView = field(init=False, repr=False)
+    supervisor: SupervisorView = field(init=False, repr=False)
+    watchdog: WatchdogView = field(init=False, repr=False)
+    gate: GateView = field(init=False, repr=False)
+    diagnostics: DiagnosticsView = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        p = self.params
+        dt = float(p["dt_s"])
+        views: dict[str, Any] = {
+            "plant": _view(PlantView, p, "plant", constants={
+                k[len(CONSTANT_PREFIX):]: float(v) for k, v in p.items() if k.startswith(CONSTANT_PREFIX)}),
+            "sweep": _view(SweepView, p, "sweep", constants={
+                k[len(SWEEP_CONSTANT_PREFIX):]: (float(min(v)), float(max(v)))
+                for k, v in p.items() if k.startswith(SWEEP_CONSTANT_PREFIX)}),
+            "watchdog": _view(WatchdogView, p, "watchdog",
+                              deadline_s=float(p["watchdog.deadline_periods"]) * dt,
+                              max_age_s=float(p["watchdog.max_age_periods"]) * dt),
+            "diagnostics": _view(DiagnosticsView, p, "diagnostics",
+                                 every=max(1, round(float(p["diagnostics.period_s"]) / dt))),
+        }
+        simple = {"reference": ReferenceView, "eso": EsoView, "controller": ControllerView, "sccdc": SccdcGains,
+                  "fnrcdc": FeedbackGains, "flc": FeedbackGains, "rfc": FeedbackGains, "pi": PiGains,
+                  "timing": TimingView, "lockstep": LockstepView, "bag": BagView, "report": ReportView,
+                  "supervisor": SupervisorView, "gate": GateView}
+        for attr, cls in simple.items():
+            views[attr] = _view(cast(type[Any], cls), p, VIEWS[attr])
+        for attr, view in views.items():
+            object.__setattr__(self, attr, view)
 
     @property
     def n(self) -> int:
@@ -402,20 +736,38 @@ class Config:
         return float(self.params["duration_s"])
 
     @property
-    def constants(self) -> dict[str, float]:
-        p = self.params
-        return {k[len(CONSTANT_PREFIX):]: float(v) for k, v in p.items() if k.startswith(CONSTANT_PREFIX)}
+    def steps(self) -> int:
+        """Control periods of a run (``duration_s / dt_s``, rounded)."""
+        return round(self.duration_s / self.dt_s)
 
-    def __getitem__(self, name: str) -> Any:
-        return self.params[name]
+    @property
+    def given(self) -> dict[str, Any]:
+        """The parameters that were set (not filled by a default or a derivation)."""
+        return {k: v for k, v in self.params.items() if k in self.given_names}
 
     def with_overrides(self, sets: Sequence[str]) -> Config:
-        """A new validated config with ``NAME=VALUE`` overrides applied."""
-        raw = dict(self.params)
+        """A new validated config with ``NAME=VALUE`` overrides applied.
+
+        Derived defaults follow: an override of ``plant.x0`` moves ``eso.xhat0`` with it
+        unless that was given itself.
+        """
+        raw = self.given
         for text in sets:
             name, value = parse_override(text)
             raw[name] = value
-        return Config(validate(raw, self.source), self.source, self.overrides + tuple(sets))
+        return make(raw, self.source, self.overrides + tuple(sets))
+
+    def with_values(self, values: Mapping[str, Any], label: str = "") -> Config:
+        """A new validated config with already-parsed values set (the tuner's, the sweep's)."""
+        raw = self.given
+        raw.update(values)
+        return make(raw, self.source, self.overrides + ((label,) if label else ()))
+
+
+def make(raw: Mapping[str, Any], source: str = "<config>", overrides: Sequence[str] = ()) -> Config:
+    """Validate raw values and build the :class:`Config`."""
+    return Config(validate(raw, source), source, tuple(overrides), frozenset(k for k, v in raw.items()
+                                                                             if v is not None))
 
 
 def load(path: str | Path, sets: Sequence[str] = ()) -> Config:
@@ -424,4 +776,13 @@ def load(path: str | Path, sets: Sequence[str] = ()) -> Config:
     for text in sets:
         name, value = parse_override(text)
         raw[name] = value
-    return Config(validate(raw, str(path)), str(path), tuple(sets))
+    return make(raw, str(path), sets)
+
+
+def from_text(text: str, where: str, sets: Sequence[str] = ()) -> Config:
+    """:func:`load` of params-file text (a bag's embedded config)."""
+    raw = parse_params_text(text, where)
+    for item in sets:
+        name, value = parse_override(item)
+        raw[name] = value
+    return make(raw, where, sets)

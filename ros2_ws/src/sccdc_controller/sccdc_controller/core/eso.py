@@ -42,15 +42,19 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from .config import Config
+from . import symbols
+from .config import Config, EsoKind
 from .errors import ConfigError
 from .expr import Graph, compile_function
 from .linalg import foh_discretize, hurwitz
 from .model import PlantModel, State
+
+#: beyond this many lost samples the observer restarts from the measured state instead of
+#: being stepped across the gap
+MAX_GAP_PERIODS = 10_000
 
 
 @dataclass(frozen=True)
@@ -58,12 +62,8 @@ class EsoChannel:
     """One observer: its channel ``index`` (1-based), ``kind`` and state names."""
 
     index: int
-    kind: str
+    kind: EsoKind
     state_names: tuple[str, ...]
-
-    @property
-    def xe_name(self) -> str:
-        return f"xe{self.index}"
 
     @property
     def scale_power(self) -> int:
@@ -76,15 +76,10 @@ class EsoChannel:
         return 1 if self.kind == "eso2" else 2
 
 
-def gain_var(name: str) -> str:
-    """Generated-code name of an observer gain (``w2`` is omega_2, ``l1``, ``lp3`` ...)."""
-    return name
-
-
 def observer_channels(cfg: Config, plant: PlantModel) -> tuple[EsoChannel, ...]:
     """The observers of ``cfg``, with structural checks that name the parameter."""
-    kinds = cfg["eso.kind"]
-    omega = cfg["eso.omega"]
+    kinds = cfg.eso.kind
+    omega = cfg.eso.omega
     out = []
     for i, kind in enumerate(kinds, start=1):
         if kind == "none":
@@ -95,12 +90,17 @@ def observer_channels(cfg: Config, plant: PlantModel) -> tuple[EsoChannel, ...]:
                 "so its bandwidth must be > 0"
             )
         if kind == "eso2":
-            out.append(EsoChannel(i, kind, (f"xh{i}", f"xe{i}")))
+            out.append(EsoChannel(i, kind, (symbols.estimate(i), symbols.disturbance(i))))
             continue
-        if i == 1 or kinds[i - 2] != "none":
+        if i == 1:
+            raise ConfigError(
+                "eso.kind[0] = 'eso3': the position-only observer of a channel measures the state before "
+                "it, and channel 1 has none; use eso2 (or none) on channel 1, eso3 from channel 2 on"
+            )
+        if kinds[i - 2] != "none":
             raise ConfigError(
                 f"eso.kind[{i - 1}] = 'eso3': the position-only observer of channel {i} measures "
-                f"x{i - 1}, so channel {i - 1} must exist and have eso.kind 'none'"
+                f"x{i - 1}, so channel {i - 1} must have eso.kind 'none' (it has {kinds[i - 2]!r})"
             )
         mu_prev = plant.mu[i - 2]
         if plant.graph.free_vars([mu_prev]) & set(plant.state_vars):
@@ -108,14 +108,14 @@ def observer_channels(cfg: Config, plant: PlantModel) -> tuple[EsoChannel, ...]:
                 f"eso.kind[{i - 1}] = 'eso3' needs a constant plant.mu[{i - 2}] (the observer's "
                 "error dynamics are then linear)"
             )
-        out.append(EsoChannel(i, kind, (f"xh{i - 1}", f"xh{i}", f"xe{i}")))
+        out.append(EsoChannel(i, kind, (symbols.estimate(i - 1), symbols.estimate(i), symbols.disturbance(i))))
     return tuple(out)
 
 
 def _constant_value(graph: Graph, node: int, constants: dict[str, float]) -> float:
-    names = graph.free_vars([node])
-    fn = compile_function(graph, [node], (tuple(sorted(names)),), name="const")
-    return float(fn(tuple(constants[n[2:]] for n in sorted(names)))[0])
+    names = sorted(graph.free_vars([node]))
+    fn = compile_function(graph, [node], (tuple(names),), name="const")
+    return float(fn(tuple(constants[symbols.constant_name(n)] for n in names))[0])
 
 
 @dataclass(frozen=True)
@@ -139,34 +139,17 @@ class EsoBank:
         """Index in the state vector of ``xe_i`` per channel (None without observer)."""
         names = self.state_names
         return tuple(
-            names.index(f"xe{i}") if self.channel(i) else None for i in range(1, self.plant.n + 1)
+            names.index(symbols.disturbance(i)) if self.channel(i) else None for i in range(1, self.plant.n + 1)
         )
 
     def xh_positions(self) -> tuple[tuple[int, int], ...]:
         """``(j, k)`` for every state estimate: ``q[k]`` is ``xh_{j+1}``, the estimate of ``x[j]``."""
-        return tuple((int(name[2:]) - 1, k) for k, name in enumerate(self.state_names) if name.startswith("xh"))
-
-    def gain_vars(self) -> tuple[str, ...]:
-        """Gain names the symbolic dynamics use: omega per observed channel, l and l_position."""
-        names = [f"w{ch.index}" for ch in self.channels]
-        if any(ch.kind == "eso2" for ch in self.channels):
-            names += ["l1", "l2"]
-        if any(ch.kind == "eso3" for ch in self.channels):
-            names += ["lp1", "lp2", "lp3"]
-        return tuple(names)
-
-    @staticmethod
-    def gain_values(cfg: Config, names: tuple[str, ...]) -> dict[str, float]:
-        vals: dict[str, float] = {}
-        l2nd, l3rd, omega = cfg["eso.l"], cfg["eso.l_position"], cfg["eso.omega"]
-        for name in names:
-            if name.startswith("w"):
-                vals[name] = float(omega[int(name[1:]) - 1])
-            elif name.startswith("lp"):
-                vals[name] = float(l3rd[int(name[2:]) - 1])
-            else:
-                vals[name] = float(l2nd[int(name[1:]) - 1])
-        return vals
+        out = []
+        for k, name in enumerate(self.state_names):
+            i = symbols.estimated_state(name)
+            if i is not None:
+                out.append((i - 1, k))
+        return tuple(out)
 
     # -- continuous-time dynamics (symbolic): what alpha_dot_c differentiates along --
     def derivative_nodes(self, u: int | None = None) -> dict[str, int]:
@@ -176,38 +159,39 @@ class EsoBank:
         out: dict[str, int] = {}
         for ch in self.channels:
             i = ch.index
-            w = g.var(f"w{i}")
+            w = g.var(symbols.omega(i))
+            xh_name, xe_name = symbols.estimate(i), symbols.disturbance(i)
             if ch.kind == "eso2" and (i < p.n or u is not None):
-                xh, xe = g.var(f"xh{i}"), g.var(f"xe{i}")
+                xh, xe = g.var(xh_name), g.var(xe_name)
                 e = g.sub(p.x(i), xh)
-                l1, l2 = g.var("l1"), g.var("l2")
-                out[f"xh{i}"] = g.sum([p.known_drift(i, u), xe, g.mul(g.mul(l1, w), e)])
-                out[f"xe{i}"] = g.mul(g.mul(l2, g.powc(w, 2.0)), e)
+                l1, l2 = g.var(symbols.eso_l(1)), g.var(symbols.eso_l(2))
+                out[xh_name] = g.sum([p.known_drift(i, u), xe, g.mul(g.mul(l1, w), e)])
+                out[xe_name] = g.mul(g.mul(l2, g.powc(w, 2.0)), e)
             elif ch.kind == "eso3" and (i < p.n or u is not None):
                 xp, xh, xe = (g.var(n) for n in ch.state_names)
                 e = g.sub(p.x(i - 1), xp)
-                l1, l2, l3 = g.var("lp1"), g.var("lp2"), g.var("lp3")
+                l1, l2, l3 = (g.var(symbols.eso_lp(j)) for j in (1, 2, 3))
                 out[ch.state_names[0]] = g.sum(
                     [g.mul(p.mu[i - 2], xh), p.G[i - 2], g.mul(g.mul(l1, w), e)]
                 )
-                out[f"xh{i}"] = g.sum([p.known_drift(i, u), xe, g.mul(g.mul(l2, g.powc(w, 2.0)), e)])
-                out[f"xe{i}"] = g.mul(g.mul(l3, g.powc(w, 3.0)), e)
+                out[xh_name] = g.sum([p.known_drift(i, u), xe, g.mul(g.mul(l2, g.powc(w, 2.0)), e)])
+                out[xe_name] = g.mul(g.mul(l3, g.powc(w, 3.0)), e)
         return out
 
     # -- discrete step -----------------------------------------------------------
     def matrices(self, cfg: Config) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per observer ``(A, B)`` of ``q' = A q + B w`` (see module docstring for ``w``)."""
-        omega = cfg["eso.omega"]
+        omega = cfg.eso.omega
         mats = []
         for ch in self.channels:
             w = float(omega[ch.index - 1])
             if ch.kind == "eso2":
-                l1, l2 = cfg["eso.l"]
+                l1, l2 = cfg.eso.l
                 a = np.array([[-l1 * w, 1.0], [-l2 * w**2, 0.0]])
                 b = np.array([[l1 * w, 1.0], [l2 * w**2, 0.0]])
             else:
-                l1, l2, l3 = cfg["eso.l_position"]
-                mu = _constant_value(self.plant.graph, self.plant.mu[ch.index - 2], cfg.constants)
+                l1, l2, l3 = cfg.eso.l_position
+                mu = _constant_value(self.plant.graph, self.plant.mu[ch.index - 2], dict(cfg.plant.constants))
                 a = np.array([[-l1 * w, mu, 0.0], [-l2 * w**2, 0.0, 1.0], [-l3 * w**3, 0.0, 0.0]])
                 b = np.array([[l1 * w, 1.0, 0.0], [l2 * w**2, 0.0, 1.0], [l3 * w**3, 0.0, 0.0]])
             mats.append((a, b))
@@ -217,7 +201,7 @@ class EsoBank:
         """Messages for observers whose characteristic polynomial is not Hurwitz."""
         bad = []
         for ch, (a, _) in zip(self.channels, self.matrices(cfg), strict=True):
-            w = float(cfg["eso.omega"][ch.index - 1])
+            w = float(cfg.eso.omega[ch.index - 1])
             poly = np.poly(a / w)[1:].tolist()  # normalised by omega: the l-polynomial
             if not hurwitz(poly):
                 param = "eso.l" if ch.kind == "eso2" else "eso.l_position"
@@ -233,8 +217,8 @@ class EsoBank:
         """``step(x_k, x_k1, u_k, q_k, c) -> q_{k+1}``, exact for FOH measurements (module doc)."""
         p = self.plant
         g = p.graph
-        u = g.var("u")
-        new_vars = tuple(f"{v}_next" for v in p.state_vars)
+        u = g.var(symbols.INPUT)
+        new_vars = tuple(symbols.next_state(i) for i in range(1, p.n + 1))
         to_next = {v: g.var(nv) for v, nv in zip(p.state_vars, new_vars, strict=True)}
         outputs: list[int] = []
         for ch, (a, b) in zip(self.channels, self.matrices(cfg), strict=True):
@@ -252,19 +236,19 @@ class EsoBank:
                     terms.append(g.mul(g.const(gamma0[row, j] - gamma1[row, j]), wk))
                     terms.append(g.mul(g.const(gamma1[row, j]), wk1))
                 outputs.append(g.sum(terms))
-        groups = (p.state_vars, new_vars, ("u",), self.state_names, p.constant_vars)
+        groups = (p.state_vars, new_vars, (symbols.INPUT,), self.state_names, p.constant_vars)
         if not outputs:
             return lambda x, x_next, u, q, c: ()
         return compile_function(g, outputs, groups, name="eso_step")
 
     def initial_state(self, cfg: Config) -> State:
         """``q(0)`` from ``eso.xhat0`` and ``eso.xe0``."""
-        xhat0, xe0 = cfg["eso.xhat0"], cfg["eso.xe0"]
+        xhat0, xe0 = cfg.eso.xhat0, cfg.eso.xe0
         q: list[float] = []
         for ch in self.channels:
             for name in ch.state_names:
-                idx = int(name[2:]) - 1
-                q.append(float(xe0[idx] if name.startswith("xe") else xhat0[idx]))
+                i = symbols.estimated_state(name)
+                q.append(float(xhat0[i - 1]) if i is not None else float(xe0[ch.index - 1]))
         return tuple(q)
 
 
@@ -286,5 +270,46 @@ def xe_hat_series(bank: EsoBank, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def describe(bank: EsoBank) -> dict[str, Any]:
-    return {"states": list(bank.state_names), "channels": [(c.index, c.kind) for c in bank.channels]}
+@dataclass(frozen=True)
+class ObserverRuntime:
+    """The observers of a config and their discrete step (what the ESO node runs)."""
+
+    bank: EsoBank
+    step: Callable[..., State]
+    q0: State
+    constants: State
+
+    def restart(self, q: State, x: State) -> State:
+        """``q`` with every state estimate ``xh_j`` reset to the measured ``x_j``.
+
+        For a real-time gap too long to step across; the disturbance estimates are kept.
+        """
+        out = list(q)
+        for j, k in self.bank.xh_positions():
+            out[k] = x[j]
+        return tuple(out)
+
+    def advance(self, q: State, x_prev: State, x: State, u: float, periods: int) -> tuple[State, bool]:
+        """Step ``q`` over ``periods`` sample periods ending at the measured ``x``.
+
+        ``periods = 1`` is the normal step. Real time can lose samples; the controller
+        missed the same ones (it acts on the estimate of the sample it has), so the plant
+        held ``u`` over the whole gap, and the measured state is interpolated linearly
+        across it, the model the first-order-hold discretization already makes within one
+        period. Beyond :data:`MAX_GAP_PERIODS` the observer restarts from ``x`` (the
+        returned flag says so).
+        """
+        if periods > MAX_GAP_PERIODS:
+            return self.restart(q, x), True
+        prev = x_prev
+        for j in range(1, periods + 1):
+            xj = x if j == periods else tuple(a + (b - a) * j / periods for a, b in zip(x_prev, x, strict=True))
+            q = self.step(prev, xj, (u,), q, self.constants)
+            prev = xj
+        return q, False
+
+
+def build_observer_runtime(cfg: Config, plant: PlantModel) -> ObserverRuntime:
+    bank = build_eso(cfg, plant)
+    constants = tuple(cfg.plant.constants[c] for c in plant.constant_names)
+    return ObserverRuntime(bank, bank.compile_step(cfg), bank.initial_state(cfg), constants)

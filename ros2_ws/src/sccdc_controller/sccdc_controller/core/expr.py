@@ -19,6 +19,7 @@ CPython evaluates.
 from __future__ import annotations
 
 import ast
+import keyword
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -94,6 +95,8 @@ class Graph:
 
     def var(self, name: str) -> int:
         """Return the node of a free variable (a state, ``t`` or a parameter)."""
+        if not name.isidentifier() or keyword.iskeyword(name):
+            raise ValueError(f"variable name {name!r:.80} is not an identifier")
         return self._intern(Node("var", name=name))
 
     def is_const(self, a: int) -> bool:
@@ -143,8 +146,6 @@ class Graph:
             if self.value(b) == 0.0:
                 raise ConfigError("division by the constant zero in an expression")
             return self.mul(self.const(1.0 / self.value(b)), a)
-        if self.is_const(a) and self.is_const(b):
-            return self.const(self.value(a) / self.value(b))
         return self._intern(Node("div", (a, b)))
 
     def powc(self, a: int, p: float) -> int:
@@ -153,19 +154,29 @@ class Graph:
             return self.one
         if p == 1.0:
             return a
+        if not math.isfinite(p):
+            raise ConfigError(f"exponent {p!r} is not finite")
         if self.is_const(a):
             base = self.value(a)
             try:
-                return self.const(base**p)
+                value = base**p
             except (OverflowError, ZeroDivisionError, ValueError):
                 raise ConfigError(f"constant {base!r} ** {p!r} is undefined") from None
+            if isinstance(value, complex):
+                raise ConfigError(f"constant {base!r} ** {p!r} is not real (a negative base with a "
+                                  "non-integer exponent)")
+            return self.const(value)
         return self._intern(Node("powc", (a,), value=float(p)))
 
     def func(self, name: str, a: int) -> int:
         if name not in _UNARY_OPS:
             raise ConfigError(f"unknown function {name!r}")
         if self.is_const(a):
-            return self.const(_MATH_FUNCS[name](self.value(a)))
+            v = self.value(a)
+            try:
+                return self.const(_MATH_FUNCS[name](v))
+            except (ValueError, OverflowError):
+                raise ConfigError(f"{name}({v!r}) is undefined or overflows (constant folding)") from None
         return self._intern(Node(name, (a,)))
 
     def sum(self, terms: Iterable[int]) -> int:
@@ -344,6 +355,12 @@ _MATH_FUNCS: dict[str, Callable[[float], float]] = {
 # ------------------------------------------------------------------------------------
 # Safe parsing
 # ------------------------------------------------------------------------------------
+#: deepest nesting of an expression (sums and products of many terms do not count: their
+#: chains are folded iteratively)
+MAX_DEPTH = 100
+MAX_LENGTH = 10_000
+
+
 def parse(text: str, graph: Graph, names: Mapping[str, int], where: str) -> int:
     """Parse config expression ``text`` into ``graph`` without executing anything.
 
@@ -363,64 +380,96 @@ def parse(text: str, graph: Graph, names: Mapping[str, int], where: str) -> int:
     Raises
     ------
     ConfigError
-        On any syntax or construct outside the whitelist, naming ``where``.
+        On any syntax or construct outside the whitelist, a literal beyond the floats, a
+        constant sub-expression that is undefined (``log(0)``), or nesting deeper than
+        :data:`MAX_DEPTH`, naming ``where``.
     """
     if not isinstance(text, str):
-        raise ConfigError(f"{where}: expected an expression string, got {text!r}")
-    if len(text) > 10_000:
-        raise ConfigError(f"{where}: expression longer than 10000 characters")
+        raise ConfigError(f"{where}: expected an expression string, got {text!r:.100}")
+    if len(text) > MAX_LENGTH:
+        raise ConfigError(f"{where}: expression longer than {MAX_LENGTH} characters")
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
-        raise ConfigError(f"{where}: cannot parse {text!r}: {exc.msg}") from None
+        raise ConfigError(f"{where}: cannot parse {text[:200]!r}: {exc.msg}") from None
+    except (RecursionError, MemoryError, ValueError) as exc:
+        # the C parser's own limits (nesting, huge literals) surface as these
+        raise ConfigError(f"{where}: Python's parser gives up on this expression ({type(exc).__name__}: "
+                          f"{str(exc)[:200]}): too deeply nested, or a chain of about 1000 or more operators; "
+                          "factor it, or name parts of it as plant constants") from None
 
-    def fail(node: ast.AST, why: str) -> ConfigError:
+    def fail(why: str) -> ConfigError:
         return ConfigError(
-            f"{where}: {why} in {text!r}; allowed are numbers, + - * / **, the names "
+            f"{where}: {why} in {text[:200]!r}; allowed are numbers, + - * / **, the names "
             f"{sorted(names) + sorted(MATH_CONSTANTS)} and the functions {sorted(FUNCTIONS)}"
         )
 
-    def build(node: ast.AST) -> int:
+    def binary(op: ast.operator, left: int, right: int) -> int:
+        if isinstance(op, ast.Add):
+            return graph.add(left, right)
+        if isinstance(op, ast.Sub):
+            return graph.sub(left, right)
+        if isinstance(op, ast.Mult):
+            return graph.mul(left, right)
+        if isinstance(op, ast.Div):
+            return graph.div(left, right)
+        if isinstance(op, ast.Pow):
+            if graph.is_const(right):
+                return graph.powc(left, graph.value(right))
+            # a ** b with a non-constant exponent is exp(b log a), defined for a > 0
+            return graph.func("exp", graph.mul(right, graph.func("log", left)))
+        raise fail(f"operator {type(op).__name__} is not allowed")
+
+    def build(node: ast.AST, depth: int) -> int:
+        if depth > MAX_DEPTH:
+            raise ConfigError(f"{where}: expression nested deeper than {MAX_DEPTH} levels")
         if isinstance(node, ast.Expression):
-            return build(node.body)
+            return build(node.body, depth)
         if isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
-                raise fail(node, f"literal {node.value!r} is not a real number")
-            return graph.const(float(node.value))
+                raise fail(f"literal {node.value!r:.50} is not a real number")
+            try:
+                return graph.const(float(node.value))
+            except OverflowError:
+                raise ConfigError(f"{where}: the literal {str(node.value)[:30]}... is beyond any float") from None
         if isinstance(node, ast.Name):
             if node.id in names:
                 return names[node.id]
             if node.id in MATH_CONSTANTS:
                 return graph.const(MATH_CONSTANTS[node.id])
-            raise fail(node, f"unknown name {node.id!r}")
+            raise fail(f"unknown name {node.id!r:.50}")
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-            operand = build(node.operand)
-            return graph.neg(operand) if isinstance(node.op, ast.USub) else operand
+            # a chain of signs folds iteratively: - - - x is one level
+            negate = False
+            while isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+                negate ^= isinstance(node.op, ast.USub)
+                node = node.operand
+            operand = build(node, depth + 1)
+            return graph.neg(operand) if negate else operand
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+            return binary(node.op, build(node.left, depth + 1), build(node.right, depth + 1))
         if isinstance(node, ast.BinOp):
-            left, right = build(node.left), build(node.right)
-            if isinstance(node.op, ast.Add):
-                return graph.add(left, right)
-            if isinstance(node.op, ast.Sub):
-                return graph.sub(left, right)
-            if isinstance(node.op, ast.Mult):
-                return graph.mul(left, right)
-            if isinstance(node.op, ast.Div):
-                return graph.div(left, right)
-            if isinstance(node.op, ast.Pow):
-                if graph.is_const(right):
-                    return graph.powc(left, graph.value(right))
-                # a ** b with a non-constant exponent is exp(b log a), defined for a > 0
-                return graph.func("exp", graph.mul(right, graph.func("log", left)))
-            raise fail(node, f"operator {type(node.op).__name__} is not allowed")
+            # a left-nested chain (a + b + c ...) folds iteratively: a sum of many terms is one level
+            spine: list[ast.BinOp] = []
+            while isinstance(node, ast.BinOp) and not isinstance(node.op, ast.Pow):
+                spine.append(node)
+                node = node.left
+            acc = build(node, depth + 1)
+            for link in reversed(spine):
+                acc = binary(link.op, acc, build(link.right, depth + 1))
+            return acc
         if isinstance(node, ast.Call):
             if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
-                raise fail(node, "only calls of whitelisted functions are allowed")
+                raise fail("only calls of whitelisted functions are allowed")
             if node.keywords or len(node.args) != FUNCTIONS[node.func.id]:
-                raise fail(node, f"{node.func.id}() takes exactly one positional argument")
-            return graph.func(node.func.id, build(node.args[0]))
-        raise fail(node, f"construct {type(node).__name__} is not allowed")
+                raise fail(f"{node.func.id}() takes exactly one positional argument")
+            return graph.func(node.func.id, build(node.args[0], depth + 1))
+        raise fail(f"construct {type(node).__name__} is not allowed")
 
-    return build(tree)
+    try:
+        return build(tree, 0)
+    except RecursionError:
+        raise ConfigError(f"{where}: expression nested too deeply (at most {MAX_DEPTH} levels)") from None
 
 
 # ------------------------------------------------------------------------------------
@@ -496,7 +545,13 @@ def generate_source(
         elif node.op == "powc":
             p = node.value
             base = ref(node.args[0])
-            rhs = f"{base} * {base}" if p == 2.0 else f"{base} ** {p!r}"
+            if p == 2.0:
+                rhs = f"{base} * {base}"
+            elif p.is_integer():
+                rhs = f"{base} ** {p!r}"
+            else:
+                # float ** float gives a complex number for a negative base; pow() raises instead
+                rhs = f"_pow({base}, {p!r})"
         else:
             rhs = f"{node.op}({ref(node.args[0])})"
         tmp = f"_{nid}"
@@ -522,9 +577,11 @@ def _namespace(vectorized: bool) -> dict[str, Any]:
             "atan": np.arctan,
             "abs": np.abs,
             "sign": np.sign,
+            "_pow": np.power,
         }
     else:
         ns = dict(_MATH_FUNCS)
+        ns["_pow"] = math.pow
     ns["_barrier"] = _barrier
     ns["__builtins__"] = {}
     return ns
@@ -554,4 +611,20 @@ def compile_function(
     exec(code, ns)  # noqa: S102 - our own generated straight-line code, see docstring
     fn: Callable[..., tuple[Any, ...]] = ns[name]
     fn.__doc__ = src
+    return fn
+
+
+def compile_box_check(limits: Sequence[float]) -> Callable[[Sequence[float]], bool]:
+    """``inside(x)``: every ``|x_i| <= limits[i]``, as straight-line code (false for NaN).
+
+    A loop over the limits costs 3.5x this per call, and the simulator asks every step.
+    The source holds ``repr`` of floats only.
+    """
+    names = [f"v{i}" for i in range(len(limits))]
+    tests = " and ".join(f"{-float(lim)!r} <= {v} <= {float(lim)!r}" for v, lim in zip(names, limits, strict=True))
+    unpack = f"    ({names[0]},) = x" if len(names) == 1 else f"    {', '.join(names)} = x"
+    src = f"def inside(x):\n{unpack}\n    return {tests or 'True'}\n"
+    ns: dict[str, Any] = {"__builtins__": {}}
+    exec(compile(src, "<sccdc generated box check>", "exec"), ns)  # noqa: S102 - floats only, see docstring
+    fn: Callable[[Sequence[float]], bool] = ns["inside"]
     return fn

@@ -104,3 +104,121 @@ class InputGate:
         self.last_seq, self.last_stamp_ns, self.last_content = seq, stamp_ns, frozen
         self.counters.accepted += 1
         return Verdict.NEW
+
+
+@dataclass
+class SourceEpisode:
+    """One spell of an input topic with an unexpected number of publishers."""
+
+    topic: str
+    count: int
+    expected: int
+    first_s: float
+    last_s: float
+
+
+class SourceCheck:
+    """The publisher gate of a node: act on an input only while its publisher count is expected.
+
+    These ROS 2 wheels have no SROS2, so nothing authenticates a publisher; a second
+    publisher on an input topic is a forged (or stray) source, and anything computed from
+    the stream could follow it. ``expected`` maps each gated input topic to its count
+    (``gate.expected_publishers``, 0 there disables the gate). :meth:`check` returns the
+    reason the sources are untrusted, or None; the node acts on nothing meanwhile (the
+    plant applies its safe command) and reports the reason at ERROR. Episodes are kept
+    for ``recording.json`` and the exit code.
+    """
+
+    def __init__(self, expected: Mapping[str, int], enabled: bool = True) -> None:
+        self.expected = dict(expected)
+        self.enabled = enabled
+        self.reason = ""
+        self.episodes: list[SourceEpisode] = []
+        self.withheld = 0
+        self._open: dict[str, SourceEpisode] = {}
+
+    def check(self, counts: Mapping[str, int], now_s: float) -> str | None:
+        """``counts``: the current publisher count of each gated topic."""
+        if not self.enabled:
+            return None
+        bad = {t: c for t, c in counts.items() if c != self.expected.get(t, c)}
+        for topic in list(self._open):
+            if topic not in bad:
+                del self._open[topic]
+        for topic, count in bad.items():
+            ep = self._open.get(topic)
+            if ep is None or ep.count != count:
+                ep = SourceEpisode(topic, count, self.expected[topic], now_s, now_s)
+                self._open[topic] = ep
+                self.episodes.append(ep)
+            ep.last_s = now_s
+        if not bad:
+            self.reason = ""
+            return None
+        text = ", ".join(f"{t} has {c} publishers (expected {self.expected[t]})" for t, c in sorted(bad.items()))
+        self.reason = f"untrusted source: {text}; a second publisher is a forged or stray source"
+        self.withheld += 1
+        return self.reason
+
+    @property
+    def changed(self) -> bool:
+        """Whether the last check opened an episode (log once per episode, not per sample)."""
+        return any(ep.first_s == ep.last_s for ep in self._open.values())
+
+    def summary(self) -> list[dict[str, object]]:
+        return [{"topic": e.topic, "publishers": e.count, "expected": e.expected, "first_s": e.first_s,
+                 "last_s": e.last_s} for e in self.episodes]
+
+
+def stop_verdict(enabled: bool, publishers: int) -> str:
+    """Whether a stop on ``supervisor/stop`` is honoured (``"honoured"``, else why it is ignored).
+
+    A stop counts only where a supervisor is configured and from exactly one publisher:
+    without authentication (no SROS2 here) anyone could publish one, and an unexpected stop
+    must not silently end a run. It is reported at ERROR and the run's verdict is bad.
+    """
+    if not enabled:
+        return "ignored: no supervisor is configured (supervisor.enabled is false)"
+    if publishers != 1:
+        return f"ignored: supervisor/stop has {publishers} publishers, expected exactly the supervisor"
+    return "honoured"
+
+
+class SequenceAudit:
+    """Which sequence numbers of one publisher arrived, in memory bounded by their disorder.
+
+    A publisher numbers its messages 0, 1, 2, ...; ``published`` is the highest seen + 1 and
+    ``missing`` the numbers below it that never came. Only numbers above the contiguous
+    prefix are kept, so a run of any length costs a few integers.
+    """
+
+    def __init__(self) -> None:
+        self.prefix = 0  # every number below this arrived
+        self.ahead: set[int] = set()
+        self.received = 0
+        self.duplicates = 0
+        self.highest = -1
+
+    def add(self, seq: int) -> bool:
+        """Record ``seq``; False when it is a repeat (written once)."""
+        if seq < self.prefix or seq in self.ahead:
+            self.duplicates += 1
+            return False
+        self.received += 1
+        self.highest = max(self.highest, seq)
+        if seq == self.prefix:
+            self.prefix += 1
+            while self.prefix in self.ahead:
+                self.ahead.discard(self.prefix)
+                self.prefix += 1
+        else:
+            self.ahead.add(seq)
+        return True
+
+    @property
+    def published(self) -> int:
+        return self.highest + 1
+
+    @property
+    def missing(self) -> int:
+        return self.published - self.received

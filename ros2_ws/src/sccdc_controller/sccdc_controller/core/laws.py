@@ -38,34 +38,102 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Protocol
 
-from .config import LAWS, Config
+from . import symbols
+from .config import Config, LawName
+from .errors import ConfigError
 from .eso import EsoBank
 from .expr import BarrierCheck, Graph, compile_function
 from .model import PlantModel
 
-#: law -> (barrier Lyapunov terms, disturbance compensation, model compensation)
-BACKSTEPPING: dict[str, tuple[bool, bool, bool]] = {
-    "sccdc": (True, True, True),
-    "fnrcdc": (False, True, True),
-    "flc": (False, False, True),
-    "rfc": (False, False, False),
-}
-_DERIVATION_VERSION = 3
+_DERIVATION_VERSION = 4
+
+#: ``(i, n, seconds so far)`` after each backstepping step of a derivation
+DeriveProgress = Callable[[int, int, float], None]
+
+#: the terms of ``u`` (the last backstepping step) that ``sccdc check`` breaks ``u(0)`` into
+#: (in the order the law sums them, which fixes its rounding)
+U_TERMS = ("model compensation", "disturbance compensation", "alpha_dot", "feedback", "BLF damping",
+           "coupling", "observer damping")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where a law's outputs are: ``(u, z_1..z_nz, alpha_1..alpha_na[, du/dx_n])``."""
+
+    n_z: int
+    n_alpha: int
+    has_du_dxn: bool
+
+    @property
+    def width(self) -> int:
+        return 1 + self.n_z + self.n_alpha + (1 if self.has_du_dxn else 0)
+
+    def z(self, out: Sequence[float]) -> Sequence[float]:
+        return out[1:1 + self.n_z]
+
+    def alpha(self, out: Sequence[float]) -> Sequence[float]:
+        return out[1 + self.n_z:1 + self.n_z + self.n_alpha]
+
+    def du_dxn(self, out: Sequence[float]) -> float | None:
+        return out[-1] if self.has_du_dxn else None
+
+
+class Law(Protocol):
+    """What the simulator, the nodes and the checks need of a control law."""
+
+    name: LawName
+    n: int
+    layout: Layout
+    #: L_i of the barrier Lyapunov function, None for laws without barriers
+    barriers: tuple[float, ...] | None
+    #: b_i of the barrier Lyapunov function, None for laws without barriers
+    blf_weights: tuple[float, ...] | None
+    #: whether the law compensates the observers' disturbance estimates
+    uses_disturbance_estimate: bool
+
+    def reset(self) -> None: ...
+
+    def compute(self, t_s: float, x: Sequence[float], q: Sequence[float]) -> tuple[float, ...]: ...
+
+    def advance(self, t_s: float, x: Sequence[float], dt_s: float) -> None: ...
+
+    def propose(self, cfg: Config) -> GainUpdate:
+        """The gains of ``cfg`` for this law, checked but not in effect (raises ConfigError)."""
+        ...
+
+    def trial(self, update: GainUpdate, t_s: float, x: Sequence[float], q: Sequence[float]) -> tuple[float, ...]:
+        """The law's output with ``update`` at one sample; nothing changes."""
+        ...
+
+    def apply(self, update: GainUpdate) -> None: ...
+
+
+@dataclass(frozen=True)
+class GainUpdate:
+    """New gains of a law: the parameter vector of its generated function, its barriers."""
+
+    law: LawName
+    params: tuple[float, ...]
+    barriers: tuple[float, ...] | None
+    blf_weights: tuple[float, ...] | None
 
 
 @dataclass(frozen=True)
 class Derivation:
     """A derived backstepping law: graph, outputs and the variable layout of its function.
 
-    Outputs are ``(u, z_1..z_n, alpha_1..alpha_{n-1}, du/dx_n)``.
+    Outputs are ``(u, z_1..z_n, alpha_1..alpha_{n-1}, du/dx_n)``; ``terms[i - 1]`` are the
+    nodes of :data:`U_TERMS` of step ``i`` (their sum is ``alpha_i``; ``alpha_n = u``).
+    ``sources`` says where each parameter variable's value comes from in a config.
     """
 
-    law: str
+    law: LawName
     n: int
     graph: Graph
     outputs: tuple[int, ...]
+    terms: tuple[tuple[int, ...], ...]
     checks: tuple[BarrierCheck, ...]
     state_vars: tuple[str, ...]
     eso_vars: tuple[str, ...]
@@ -74,8 +142,12 @@ class Derivation:
     from_cache: bool
 
     @property
+    def sources(self) -> tuple[symbols.Source, ...]:
+        return tuple(symbols.source(v, self.law) for v in self.param_vars)
+
+    @property
     def arg_groups(self) -> tuple[tuple[str, ...], ...]:
-        return (("t",), self.state_vars, self.eso_vars, self.param_vars)
+        return ((symbols.TIME,), self.state_vars, self.eso_vars, self.param_vars)
 
     def compile(self, backend: str = "python") -> Callable[..., tuple[float, ...]]:
         """The law as a function; ``native``: the same program compiled as C (:mod:`.native`)."""
@@ -87,61 +159,75 @@ class Derivation:
         return compile_function(self.graph, self.outputs, self.arg_groups, name=f"{self.law}_law",
                                 checks=self.checks)
 
+    def compile_terms(self, extra: Sequence[int] = ()) -> Callable[..., tuple[float, ...]]:
+        """``(*terms of every step, *extra)`` as a function of the law's arguments.
+
+        For diagnostics, not the loop; barriers are not checked (the point may lie beyond
+        them: that is what the diagnosis is for).
+        """
+        flat = [node for step in self.terms for node in step]
+        return compile_function(self.graph, (*flat, *extra), self.arg_groups, name=f"{self.law}_terms")
+
     def node_count(self) -> int:
         return self.graph.count(self.outputs)
 
 
-def derive(plant: PlantModel, bank: EsoBank, law: str) -> Derivation:
+def derive(plant: PlantModel, bank: EsoBank, law: LawName, progress: DeriveProgress | None = None) -> Derivation:
     """Build ``u`` of ``law`` symbolically (no cache)."""
-    blf, dc, mc = BACKSTEPPING[law]
+    spec = LAW_SPECS[law]
+    blf, dc, mc = spec.blf, spec.disturbance, spec.model
     start = time.perf_counter()
     g = plant.graph
     n = plant.n
-    t = g.var("t")
+    t = g.var(symbols.TIME)
     x = [plant.x(i) for i in range(1, n + 1)]
     qdot = bank.derivative_nodes()
     two = g.const(2.0)
 
     def xe_hat(i: int) -> int:
-        return g.var(f"xe{i}") if dc and bank.channel(i) is not None else g.zero
+        return g.var(symbols.disturbance(i)) if dc and bank.channel(i) is not None else g.zero
 
     def s_sq(i: int) -> int | None:
         ch = bank.channel(i)
         if ch is None:
             return None
-        return g.powc(g.var(f"w{i}"), 2.0 * ch.scale_power)
+        return g.powc(g.var(symbols.omega(i)), 2.0 * ch.scale_power)
 
     def k(i: int) -> int:
-        return g.var(f"k{i}")
+        return g.var(symbols.gain("k", i))
 
     z: list[int] = [g.sub(x[0], plant.x1d)]
     D: list[int] = []
     alphas: list[int] = []
     alpha_dot_c: int = g.diff(plant.x1d, t)
     checks: list[BarrierCheck] = []
+    named: dict[str, int] = {}
+    step_terms: list[tuple[int, ...]] = []
     for i in range(1, n + 1):
         if i > 1:
             z.append(g.sub(x[i - 1], alphas[-1]))
         zi = z[-1]
+        named = dict.fromkeys(U_TERMS, g.zero)
         if blf:
-            checks.append(BarrierCheck(zi, f"L{i}", i))
-            Li = g.var(f"L{i}")
+            checks.append(BarrierCheck(zi, symbols.gain("L", i), i))
+            Li = g.var(symbols.gain("L", i))
             D.append(g.sub(g.mul(Li, Li), g.mul(zi, zi)))
+        named["feedback"] = g.neg(g.mul(k(i), zi))
         if mc:
-            terms = [g.neg(plant.G[i - 1]), g.neg(xe_hat(i)), alpha_dot_c, g.neg(g.mul(k(i), zi))]
-        else:
-            terms = [g.neg(g.mul(k(i), zi))]
+            named["model compensation"] = g.neg(plant.G[i - 1])
+            named["disturbance compensation"] = g.neg(xe_hat(i))
+            named["alpha_dot"] = alpha_dot_c
         if blf:
-            bi = g.var(f"b{i}")
+            bi = g.var(symbols.gain("b", i))
             two_D = g.mul(two, D[-1])
             own = s_sq(i)
             if own is not None:
-                terms.append(g.neg(g.div(g.mul(g.mul(bi, own), zi), two_D)))
+                named["BLF damping"] = g.neg(g.div(g.mul(g.mul(bi, own), zi), two_D))
             if i > 1:
-                b_prev = g.var(f"b{i - 1}")
+                b_prev = g.var(symbols.gain("b", i - 1))
                 coupling = g.div(g.mul(g.mul(g.mul(plant.mu[i - 2], b_prev), z[-2]), D[-1]),
                                  g.mul(bi, D[-2]))
-                terms.append(g.neg(coupling))
+                named["coupling"] = g.neg(coupling)
                 damping = []
                 for kk in range(1, i):
                     sk = s_sq(kk)
@@ -149,9 +235,10 @@ def derive(plant: PlantModel, bank: EsoBank, law: str) -> Derivation:
                         d = g.diff(alphas[-1], x[kk - 1])
                         damping.append(g.mul(sk, g.mul(d, d)))
                 if damping:
-                    terms.append(g.neg(g.div(g.mul(g.mul(bi, g.sum(damping)), zi), two_D)))
-        num = g.sum(terms)
+                    named["observer damping"] = g.neg(g.div(g.mul(g.mul(bi, g.sum(damping)), zi), two_D))
+        num = g.sum(named[name] for name in U_TERMS)
         alpha = g.div(num, plant.mu[i - 1]) if mc else num
+        step_terms.append(tuple(g.div(named[name], plant.mu[i - 1]) if mc else named[name] for name in U_TERMS))
         alphas.append(alpha)
         if i < n and mc:
             # eq. (15): d alpha_i / dt along modelled plant dynamics and exact observer dynamics
@@ -164,12 +251,15 @@ def derive(plant: PlantModel, bank: EsoBank, law: str) -> Derivation:
                 if dq != g.zero:
                     parts.append(g.mul(dq, qdot[name]))
             alpha_dot_c = g.sum(parts)
+        if progress is not None:
+            progress(i, n, time.perf_counter() - start)
     u = alphas[-1]
+    terms = tuple(step_terms)
     outputs = (u, *z, *alphas[:-1], g.diff(u, x[-1]))
-    known = {"t", *plant.state_vars, *bank.state_names}
-    params = tuple(sorted(g.free_vars(outputs) - known))
+    known = {symbols.TIME, *plant.state_vars, *bank.state_names}
+    params = tuple(sorted(g.free_vars((*outputs, *(t for step in terms for t in step))) - known))
     return Derivation(
-        law=law, n=n, graph=g, outputs=outputs, checks=tuple(checks),
+        law=law, n=n, graph=g, outputs=outputs, terms=terms, checks=tuple(checks),
         state_vars=plant.state_vars, eso_vars=bank.state_names, param_vars=params,
         derive_s=time.perf_counter() - start, from_cache=False,
     )
@@ -187,23 +277,24 @@ def cache_dir() -> Path:
     return Path(base) / "sccdc"
 
 
-def structure_key(cfg: Config, bank: EsoBank, law: str) -> str:
+def structure_key(cfg: Config, bank: EsoBank, law: LawName) -> str:
     """Hash of everything the symbolic law depends on (not gains or constant values)."""
     doc = {
         "v": _DERIVATION_VERSION,
         "law": law,
         "n": cfg.n,
-        "mu": list(cfg["plant.mu"]),
-        "G": list(cfg["plant.G"]),
-        "x1d": cfg["reference.x1d"],
+        "mu": list(cfg.plant.mu),
+        "G": list(cfg.plant.G),
+        "x1d": cfg.reference.x1d,
+        "fade_s": cfg.reference.fade_s,
         "eso": [(c.index, c.kind) for c in bank.channels],
-        "constants": sorted(cfg.constants),
+        "constants": sorted(cfg.plant.constants),
     }
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:32]
 
 
-def derive_cached(cfg: Config, plant: PlantModel, bank: EsoBank, law: str,
-                  use_cache: bool = True) -> Derivation:
+def derive_cached(cfg: Config, plant: PlantModel, bank: EsoBank, law: LawName,
+                  use_cache: bool = True, progress: DeriveProgress | None = None) -> Derivation:
     """:func:`derive`, loading and storing the result in :func:`cache_dir`."""
     path = cache_dir() / f"{law}-{structure_key(cfg, bank, law)}.json"
     if use_cache and path.is_file():
@@ -211,8 +302,13 @@ def derive_cached(cfg: Config, plant: PlantModel, bank: EsoBank, law: str,
         try:
             doc = json.loads(path.read_text(encoding="utf-8"))
             graph = Graph.from_json(doc["graph"])
+            count = len(graph.nodes)
+            refs = [*doc["outputs"], *(t for step in doc["terms"] for t in step), *(c[0] for c in doc["checks"])]
+            if any(not (isinstance(r, int) and 0 <= r < count) for r in refs):
+                raise ValueError("node reference out of range")
             return Derivation(
                 law=law, n=cfg.n, graph=graph, outputs=tuple(doc["outputs"]),
+                terms=tuple(tuple(step) for step in doc["terms"]),
                 checks=tuple(BarrierCheck(int(c[0]), str(c[1]), int(c[2])) for c in doc["checks"]),
                 state_vars=tuple(doc["state_vars"]), eso_vars=tuple(doc["eso_vars"]),
                 param_vars=tuple(doc["param_vars"]), derive_s=time.perf_counter() - start,
@@ -220,11 +316,12 @@ def derive_cached(cfg: Config, plant: PlantModel, bank: EsoBank, law: str,
             )
         except (OSError, ValueError, KeyError, TypeError, IndexError):
             pass  # a stale or damaged cache entry is re-derived and overwritten below
-    result = derive(plant, bank, law)
+    result = derive(plant, bank, law, progress)
     if use_cache:
         doc = {
             "graph": result.graph.to_json(),
             "outputs": list(result.outputs),
+            "terms": [list(step) for step in result.terms],
             "checks": [[c.node, c.limit, c.index] for c in result.checks],
             "state_vars": list(result.state_vars),
             "eso_vars": list(result.eso_vars),
@@ -243,39 +340,27 @@ def derive_cached(cfg: Config, plant: PlantModel, bank: EsoBank, law: str,
 # ------------------------------------------------------------------------------------
 # Runtime objects
 # ------------------------------------------------------------------------------------
-def param_value(cfg: Config, law: str, name: str) -> float:
-    """Value of generated-code parameter ``name`` (``k2``, ``L1``, ``w1``, ``c_m`` ...)."""
-    if name.startswith("c_"):
-        return cfg.constants[name[2:]]
-    if name.startswith("lp"):
-        return float(cfg["eso.l_position"][int(name[2:]) - 1])
-    if name in ("l1", "l2"):
-        return float(cfg["eso.l"][int(name[1:]) - 1])
-    if name.startswith("w"):
-        return float(cfg["eso.omega"][int(name[1:]) - 1])
-    prefix, idx = name[0], int(name[1:]) - 1
-    key = {"k": f"{law}.k", "b": "sccdc.b", "L": "sccdc.L"}[prefix]
-    return float(cfg[key][idx])
+def _barriers(cfg: Config, blf: bool) -> tuple[tuple[float, ...] | None, tuple[float, ...] | None]:
+    return (cfg.sccdc.L, cfg.sccdc.b) if blf else (None, None)
 
 
-class BacksteppingController:
+class BacksteppingLaw:
     """A derived law bound to parameter values: ``compute(t, x, q) -> (u, z.., alpha.., du/dxn)``."""
 
     def __init__(self, cfg: Config, derivation: Derivation) -> None:
-        self.name = derivation.law
+        spec = LAW_SPECS[derivation.law]
+        self.name: LawName = derivation.law
         self.n = derivation.n
         self.derivation = derivation
-        self.fn = derivation.compile(str(cfg["controller.backend"]))
+        self.layout = Layout(derivation.n, derivation.n - 1, True)
+        self.uses_disturbance_estimate = spec.disturbance
+        self.fn = derivation.compile(cfg.controller.backend)
+        self._blf = spec.blf
         self.params = self.param_vector(cfg)
-        self.barriers: tuple[float, ...] | None = (
-            tuple(float(v) for v in cfg["sccdc.L"]) if derivation.law == "sccdc" else None
-        )
-        self.b: tuple[float, ...] | None = (
-            tuple(float(v) for v in cfg["sccdc.b"]) if derivation.law == "sccdc" else None
-        )
+        self.barriers, self.blf_weights = _barriers(cfg, spec.blf)
 
     def param_vector(self, cfg: Config) -> tuple[float, ...]:
-        return tuple(param_value(cfg, self.name, p) for p in self.derivation.param_vars)
+        return tuple(src.value(cfg.params) for src in self.derivation.sources)
 
     def reset(self) -> None:
         """Backstepping laws are static; nothing to reset."""
@@ -286,18 +371,35 @@ class BacksteppingController:
     def advance(self, t_s: float, x: Sequence[float], dt_s: float) -> None:
         """Static law: no internal state to advance."""
 
+    def propose(self, cfg: Config) -> GainUpdate:
+        barriers, weights = _barriers(cfg, self._blf)
+        return GainUpdate(self.name, self.param_vector(cfg), barriers, weights)
 
-class PiController:
+    def trial(self, update: GainUpdate, t_s: float, x: Sequence[float], q: Sequence[float]) -> tuple[float, ...]:
+        return self.fn((t_s,), x, q, update.params)
+
+    def apply(self, update: GainUpdate) -> None:
+        self.params, self.barriers, self.blf_weights = update.params, update.barriers, update.blf_weights
+
+    def terms(self, t_s: float, x: Sequence[float], q: Sequence[float]) -> list[dict[str, float]]:
+        """Every ``alpha_i`` (``alpha_n = u``) broken into :data:`U_TERMS` at one sample."""
+        out = self.derivation.compile_terms()((t_s,), x, q, self.params)
+        m = len(U_TERMS)
+        return [dict(zip(U_TERMS, out[i * m:(i + 1) * m], strict=True)) for i in range(self.n)]
+
+
+class PiLaw:
     """PI on ``e = x1d - x1``: ``u = kp e + ki I``, ``I_{k+1} = I_k + e_k dt`` (rectangular)."""
 
     def __init__(self, cfg: Config, x1d: Callable[[float], float]) -> None:
-        self.name = "pi"
+        self.name: LawName = "pi"
         self.n = cfg.n
-        self.kp = float(cfg["pi.kp"])
-        self.ki = float(cfg["pi.ki"])
+        self.layout = Layout(1, 0, False)
+        self.kp, self.ki = cfg.pi.kp, cfg.pi.ki
         self.x1d = x1d
-        self.barriers = None
-        self.b = None
+        self.barriers: tuple[float, ...] | None = None
+        self.blf_weights: tuple[float, ...] | None = None
+        self.uses_disturbance_estimate = False
         self.integral = 0.0
 
     def reset(self) -> None:
@@ -310,28 +412,58 @@ class PiController:
     def advance(self, t_s: float, x: Sequence[float], dt_s: float) -> None:
         self.integral += (self.x1d(t_s) - x[0]) * dt_s
 
+    def propose(self, cfg: Config) -> GainUpdate:
+        return GainUpdate("pi", (cfg.pi.kp, cfg.pi.ki), None, None)
 
-Controller = BacksteppingController | PiController
+    def trial(self, update: GainUpdate, t_s: float, x: Sequence[float], q: Sequence[float]) -> tuple[float, ...]:
+        e = self.x1d(t_s) - x[0]
+        kp, ki = update.params
+        return (kp * e + ki * self.integral, -e)
+
+    def apply(self, update: GainUpdate) -> None:
+        self.kp, self.ki = update.params
 
 
-def make_controller(cfg: Config, plant: PlantModel, bank: EsoBank, law: str,
-                    use_cache: bool = True) -> Controller:
+@dataclass(frozen=True)
+class LawSpec:
+    """A law of the registry: for backstepping laws the switches of the generator."""
+
+    name: LawName
+    description: str
+    blf: bool = False
+    disturbance: bool = False
+    model: bool = False
+    backstepping: bool = True
+
+    def check_gains(self, cfg: Config) -> None:
+        """Refuse a configuration whose gains cannot be this law's (names the parameter)."""
+        if self.name == "pi" and cfg.pi.kp == 0.0 and cfg.pi.ki == 0.0:
+            raise ConfigError("pi.kp and pi.ki are both 0: this example configures no PI controller")
+
+
+LAW_SPECS: dict[LawName, LawSpec] = {
+    "sccdc": LawSpec("sccdc", "barrier Lyapunov backstepping with ESO disturbance compensation (this paper)",
+                     blf=True, disturbance=True, model=True),
+    "fnrcdc": LawSpec("fnrcdc", "backstepping with ESO disturbance compensation, no barriers",
+                      disturbance=True, model=True),
+    "flc": LawSpec("flc", "feedback linearization: model compensation only", model=True),
+    "rfc": LawSpec("rfc", "linear robust feedback alpha_i = -k_i z_i"),
+    "pi": LawSpec("pi", "PI on the tracking error", backstepping=False),
+}
+
+
+def make_controller(cfg: Config, plant: PlantModel, bank: EsoBank, law: LawName,
+                    use_cache: bool = True, progress: DeriveProgress | None = None) -> Law:
     """The controller ``law`` for ``cfg``, deriving (or loading) it as needed."""
-    if law not in LAWS:
-        raise ValueError(f"unknown controller {law!r}; expected one of {', '.join(LAWS)}")
-    if law == "pi":
-        fn = compile_function(plant.graph, [plant.x1d], (("t",), plant.constant_vars), name="x1d")
-        consts = tuple(cfg.constants[c] for c in plant.constant_names)
+    spec = LAW_SPECS.get(law)
+    if spec is None:
+        raise ConfigError(f"unknown controller {law!r}; expected one of {', '.join(LAW_SPECS)}")
+    if not spec.backstepping:
+        fn = compile_function(plant.graph, [plant.x1d], ((symbols.TIME,), plant.constant_vars), name="x1d")
+        consts = tuple(cfg.plant.constants[c] for c in plant.constant_names)
 
         def x1d(t_s: float) -> float:
             return float(fn((t_s,), consts)[0])
 
-        return PiController(cfg, x1d)
-    return BacksteppingController(cfg, derive_cached(cfg, plant, bank, law, use_cache))
-
-
-def describe(ctrl: Controller) -> dict[str, Any]:
-    if isinstance(ctrl, BacksteppingController):
-        d = ctrl.derivation
-        return {"law": d.law, "nodes": d.node_count(), "derive_s": d.derive_s, "cached": d.from_cache}
-    return {"law": "pi"}
+        return PiLaw(cfg, x1d)
+    return BacksteppingLaw(cfg, derive_cached(cfg, plant, bank, law, use_cache, progress))

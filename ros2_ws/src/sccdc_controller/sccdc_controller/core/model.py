@@ -8,25 +8,20 @@ that the ESO and control-law generators extend, so every derivative is exact.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from . import symbols
 from .config import Config
 from .errors import ConfigError
 from .expr import Graph, compile_function, parse
 
 State = tuple[float, ...]
 
-
-def state_name(i: int) -> str:
-    """Name of state ``x_i`` (1-based) in expressions and generated code."""
-    return f"x{i}"
-
-
-def constant_var(name: str) -> str:
-    """Generated-code name of a plant constant; the prefix keeps it apart from gains."""
-    return f"c_{name}"
+#: the smooth start reaches this fraction of the reference at ``reference.fade_s``
+FADE_REACHED = 0.99
 
 
 @dataclass(frozen=True)
@@ -43,15 +38,15 @@ class PlantModel:
 
     @property
     def state_vars(self) -> tuple[str, ...]:
-        return tuple(state_name(i) for i in range(1, self.n + 1))
+        return tuple(symbols.state(i) for i in range(1, self.n + 1))
 
     @property
     def constant_vars(self) -> tuple[str, ...]:
-        return tuple(constant_var(c) for c in self.constant_names)
+        return tuple(symbols.constant(c) for c in self.constant_names)
 
     def x(self, i: int) -> int:
         """Node of state ``x_i`` (1-based)."""
-        return self.graph.var(state_name(i))
+        return self.graph.var(symbols.state(i))
 
     def known_drift(self, i: int, u: int | None = None) -> int:
         """Node of the modelled part of ``x_i'``: ``mu_i x_{i+1} + G_i`` (``mu_n u + G_n``)."""
@@ -66,15 +61,15 @@ def build_plant(cfg: Config, graph: Graph | None = None) -> PlantModel:
     """Parse the plant and reference expressions of ``cfg`` into a graph, checking structure."""
     g = graph if graph is not None else Graph()
     n = cfg.n
-    constants = tuple(sorted(cfg.constants))
-    const_nodes = {c: g.var(constant_var(c)) for c in constants}
-    t = g.var("t")
+    constants = tuple(sorted(cfg.plant.constants))
+    const_nodes = {c: g.var(symbols.constant(c)) for c in constants}
+    t = g.var(symbols.TIME)
 
     def names_upto(i: int, with_t: bool) -> dict[str, int]:
         names = dict(const_nodes)
-        names.update({state_name(j): g.var(state_name(j)) for j in range(1, i + 1)})
+        names.update({symbols.state(j): g.var(symbols.state(j)) for j in range(1, i + 1)})
         if with_t:
-            names["t"] = t
+            names[symbols.TIME] = t
         return names
 
     mu: list[int] = []
@@ -83,8 +78,8 @@ def build_plant(cfg: Config, graph: Graph | None = None) -> PlantModel:
     for i in range(1, n + 1):
         # mu_i and G_i may use x_1..x_i only: strict feedback, which backstepping needs
         allowed = names_upto(i, with_t=False)
-        beyond = f"x1..x{i} and the constants" if i < n else "x1..xn and the constants"
-        for label, texts, out in (("plant.mu", cfg["plant.mu"], mu), ("plant.G", cfg["plant.G"], G)):
+        beyond = f"x1..x{i} and the constants" if i < n else f"x1..x{n} and the constants"
+        for label, texts, out in (("plant.mu", cfg.plant.mu, mu), ("plant.G", cfg.plant.G, G)):
             where = f"{label}[{i - 1}]"
             try:
                 out.append(parse(texts[i - 1], g, allowed, where))
@@ -92,13 +87,28 @@ def build_plant(cfg: Config, graph: Graph | None = None) -> PlantModel:
                 if "unknown name" in str(exc):
                     raise ConfigError(f"{exc} (channel {i} may use {beyond})") from None
                 raise
-        delta.append(parse(cfg["plant.delta"][i - 1], g, names_upto(n, with_t=True),
+        delta.append(parse(cfg.plant.delta[i - 1], g, names_upto(n, with_t=True),
                            f"plant.delta[{i - 1}]"))
-    x1d = parse(cfg["reference.x1d"], g, {"t": t, **const_nodes}, "reference.x1d")
+    x1d = parse(cfg.reference.x1d, g, {symbols.TIME: t, **const_nodes}, "reference.x1d")
+    if cfg.reference.fade_s > 0.0:
+        x1d = g.mul(x1d, fade_ramp(g, t, cfg.reference.fade_s, n))
     for i, node in enumerate(mu, start=1):
         if g.is_const(node) and g.value(node) == 0.0:
             raise ConfigError(f"plant.mu[{i - 1}] is identically 0; eq. (1) needs mu_i bounded away from 0")
     return PlantModel(n, g, tuple(mu), tuple(G), tuple(delta), x1d, constants)
+
+
+def fade_ramp(g: Graph, t: int, fade_s: float, n: int) -> int:
+    """``(1 - exp(-t/tau))^(n+1)``: 0 at t = 0 with its first n derivatives, 0.99 at ``fade_s``.
+
+    Backstepping differentiates x1d up to n times; a reference that moves at t = 0 from
+    a plant at rest makes ``z_i(0)`` of the order of the gains times ``x1d'(0)``. Multiplied
+    by this ramp, the first n derivatives of x1d vanish at t = 0, and the ramp is smooth
+    (an exponential, so the law's exact derivatives stay exact).
+    """
+    tau = -fade_s / math.log(1.0 - FADE_REACHED ** (1.0 / (n + 1)))
+    rise = g.sub(g.one, g.func("exp", g.mul(g.const(-1.0 / tau), t)))
+    return g.powc(rise, float(n + 1))
 
 
 @dataclass(frozen=True)
@@ -109,20 +119,23 @@ class PlantFunctions:
     delta: Callable[..., tuple[Any, ...]]
     delta_vec: Callable[..., tuple[Any, ...]]
     x1d_vec: Callable[..., tuple[Any, ...]]
+    mu_vec: Callable[..., tuple[Any, ...]]
 
 
 def compile_plant(model: PlantModel) -> PlantFunctions:
     g = model.graph
-    u = g.var("u")
+    u = g.var(symbols.INPUT)
     rhs = [g.add(model.known_drift(i, u), model.delta[i - 1]) for i in range(1, model.n + 1)]
-    groups = (("t",), model.state_vars, ("u",), model.constant_vars)
-    dgroups = (("t",), model.state_vars, model.constant_vars)
+    groups = ((symbols.TIME,), model.state_vars, (symbols.INPUT,), model.constant_vars)
+    dgroups = ((symbols.TIME,), model.state_vars, model.constant_vars)
     return PlantFunctions(
         rhs=compile_function(g, rhs, groups, name="plant_rhs"),
         delta=compile_function(g, list(model.delta), dgroups, name="plant_delta"),
         delta_vec=compile_function(g, list(model.delta), dgroups, name="plant_delta", vectorized=True),
-        x1d_vec=compile_function(g, [model.x1d], (("t",), model.constant_vars), name="x1d",
+        x1d_vec=compile_function(g, [model.x1d], ((symbols.TIME,), model.constant_vars), name="x1d",
                                  vectorized=True),
+        mu_vec=compile_function(g, list(model.mu), ((symbols.TIME,), model.state_vars, model.constant_vars),
+                                name="plant_mu", vectorized=True),
     )
 
 

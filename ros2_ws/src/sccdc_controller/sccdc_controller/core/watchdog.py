@@ -27,7 +27,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any
+
+from .config import Config, SafeMode
 
 
 class Mode(Enum):
@@ -44,16 +45,13 @@ class WatchdogParams:
     max_age_s: float  # 0: the age check is off
     lease_s: float
     recover_samples: int
-    safe_mode: str  # "hold" | "zero"
+    safe_mode: SafeMode
 
     @classmethod
-    def from_config(cls, cfg: Any) -> WatchdogParams:
-        dt_s = float(cfg["dt_s"])
-        return cls(deadline_s=float(cfg["watchdog.deadline_periods"]) * dt_s,
-                   max_age_s=float(cfg["watchdog.max_age_periods"]) * dt_s,
-                   lease_s=float(cfg["watchdog.lease_s"]),
-                   recover_samples=int(cfg["watchdog.recover_samples"]),
-                   safe_mode=str(cfg["watchdog.safe_mode"]))
+    def from_config(cls, cfg: Config) -> WatchdogParams:
+        w = cfg.watchdog
+        return cls(deadline_s=w.deadline_s, max_age_s=w.max_age_s, lease_s=w.lease_s,
+                   recover_samples=w.recover_samples, safe_mode=w.safe_mode)
 
 
 @dataclass

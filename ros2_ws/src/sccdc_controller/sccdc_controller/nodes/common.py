@@ -1,10 +1,15 @@
-"""What every node of the stack shares: parameters from the schema, QoS, topics, main().
+"""What every node of the stack shares: parameters from the schema, QoS, gates, main().
 
 Nodes declare every parameter of :data:`sccdc_controller.core.config.SCHEMA` with its
 description, type, range and read-only flag, take the values from ``--params-file``, and
 validate them with the same :func:`~sccdc_controller.core.config.validate` the offline
-tools use. Runtime changes through the standard parameter services go through that
-validation too, then through a node-specific acceptance hook.
+tools use. Runtime changes through the standard parameter services are validated in the
+on-set callback (the schema, then the node's :meth:`StackNode.accept`) and applied in
+the post-set callback (:meth:`StackNode.apply`), the split of the Jazzy demos.
+
+Before rclpy reads a ``--params-file``, :func:`spin_nodes` reads it with the project's
+strict YAML reader (size cap, alias-expansion budget, no duplicate keys): rcl's own
+parser would take a duplicate key last-wins and expand an alias bomb.
 """
 
 from __future__ import annotations
@@ -14,35 +19,27 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 
+from ..app import internal_error
 from ..core import config as cfgmod
-from ..core.errors import ConfigError
-from ..core.watchdog import WatchdogParams
-
-TOPIC_STATE = "plant/state"
-TOPIC_ESTIMATE = "eso/estimate"
-TOPIC_COMMAND = "controller/command"
-TOPIC_STATUS = "controller/status"
-TOPIC_DIAGNOSTICS = "/diagnostics"
-TOPIC_CLOCK = "/clock"
+from ..core.errors import EXIT_INPUT, EXIT_SIGNAL_BASE, ConfigError, SccdcError
+from ..core.gate import GateCounters, InputGate, SourceCheck
 
 #: Every stack topic is reliable and keeps all samples: a lockstep loop has one sample in
 #: flight per topic, and the recorder must see every one (KEEP_LAST drops to a slow
@@ -52,7 +49,9 @@ STACK_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-
+#: latched: the supervisor's stop stays valid for whoever subscribes later
+STOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def watched_qos(cfg: cfgmod.Config) -> QoSProfile:
@@ -63,15 +62,15 @@ def watched_qos(cfg: cfgmod.Config) -> QoSProfile:
     profile; subscribers without these policies (recorder, supervisor) request infinity
     and match too. Lockstep has no wall-clock deadline: a slow loop is merely slow.
     """
-    if str(cfg["timing.mode"]) != "realtime":
+    if cfg.timing.mode != "realtime":
         return STACK_QOS
-    p = WatchdogParams.from_config(cfg)
+    w = cfg.watchdog
     return QoSProfile(
         history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
-        deadline=Duration(nanoseconds=round(p.deadline_s * 1e9)),
+        deadline=Duration(nanoseconds=round(w.deadline_s * 1e9)),
         liveliness=LivelinessPolicy.AUTOMATIC,
-        liveliness_lease_duration=Duration(nanoseconds=round(p.lease_s * 1e9)),
+        liveliness_lease_duration=Duration(nanoseconds=round(w.lease_s * 1e9)),
     )
 
 
@@ -114,27 +113,14 @@ def _plain(value: Any) -> Any:
     return value
 
 
-class ConfiguredNode(Node):
-    """A node whose parameters are the schema's, read from ``--params-file``: ``self.cfg``.
-
-    rclpy declares every given parameter at construction
-    (``automatically_declare_parameters_from_overrides``): that is how the node learns,
-    through public API only, which names were given - the constants of an example
-    (``plant.constants.*``) exist only there. :func:`declare_config` then re-declares
-    each with its descriptor.
-    """
-
-    def __init__(self, node_name: str, **kwargs: Any) -> None:
-        super().__init__(node_name, automatically_declare_parameters_from_overrides=True, **kwargs)
-        self.cfg = declare_config(self)
-
-
 def declare_config(node: Node) -> cfgmod.Config:
     """Declare the schema on ``node`` and return the validated configuration.
 
     ``node`` must have been created with ``automatically_declare_parameters_from_overrides``
-    (:class:`ConfiguredNode`). Raises :class:`ConfigError` naming the parameter on a
-    missing, unknown, mistyped or out-of-range value.
+    (:class:`StackNode`): that is how it learns, through public API only, which names were
+    given (the constants of an example, ``plant.constants.*``, exist only there). Raises
+    :class:`ConfigError` naming the parameter on a missing, unknown, mistyped or
+    out-of-range value.
     """
     given = {name: node.get_parameter(name).value for name in node.list_parameters([], 0).names
              if _in_schema_space(name)}
@@ -152,70 +138,95 @@ def declare_config(node: Node) -> cfgmod.Config:
                 # applies the given value once more, now checked against the descriptor
                 node.undeclare_parameter(name)
                 node.declare_parameter(name, _TYPES[decl.kind], desc)
-            elif decl.default is None and not decl.required:
-                # typed but unset when optional without default (eso.xhat0 defaults to x(0))
+            elif decl.default is None:
+                # typed but unset: an optional parameter without a fixed default (a derived
+                # one, such as eso.xhat0 = plant.x0, or one whose absence means "off")
+                if decl.required:
+                    raise ConfigError(f"missing required parameter {name!r} ({decl.description})")
                 node.declare_parameter(name, _TYPES[decl.kind], desc)
-            elif decl.default is not None:
+            else:
                 default = list(decl.default) if isinstance(decl.default, (list, tuple)) else decl.default
                 if decl.kind == "double":
                     default = float(default)
                 node.declare_parameter(name, default, desc)
-            elif decl.required:
-                raise ConfigError(f"missing required parameter {name!r} ({decl.description})")
         except ParameterException as exc:
             value = given.get(name, decl.default)
             raise ConfigError(
-                f"{name} = {value!r}: expected {decl.kind} in {decl.range_text()} ({exc})"
+                f"{name} = {value!r:.200}: expected {decl.kind} in {decl.range_text()} ({exc})"
             ) from None
-    return cfgmod.Config(cfgmod.validate(current_values(node), f"node {node.get_name()}"),
-                         f"node {node.get_name()}")
+    return cfgmod.make(current_values(node), f"node {node.get_name()}")
 
 
 def current_values(node: Node) -> dict[str, Any]:
-    """The node's declared schema parameters as a raw dict (for validation)."""
+    """The node's declared schema parameters that are set, as a raw dict (for validation)."""
     return {name: _plain(param.value) for name, param in node.get_parameters_by_prefix("").items()
             if _in_schema_space(name) and param.type_ != Parameter.Type.NOT_SET}
 
 
-def on_parameter_change(
-    node: Node, accept: Callable[[cfgmod.Config], str | None]
-) -> None:
-    """Validate runtime changes with the schema, then ``accept(new_cfg)`` (None or a reason)."""
-
-    def callback(params: list[Parameter]) -> SetParametersResult:
-        raw = current_values(node)
-        for p in params:
-            if p.name not in raw and not p.name.startswith(cfgmod.CONSTANT_PREFIX):
-                try:
-                    cfgmod.declaration(p.name)
-                except ConfigError as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
-            raw[p.name] = _plain(p.value)
-        try:
-            new_cfg = cfgmod.Config(cfgmod.validate(raw, f"node {node.get_name()}"))
-        except ConfigError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        reason = accept(new_cfg)
-        if reason:
-            node.get_logger().warning(f"parameter change refused: {reason}")
-            return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
-
-    node.add_on_set_parameters_callback(callback)
+def stamp_ns(msg: Any) -> int:
+    """Nanoseconds of a message's ``header.stamp``."""
+    st = msg.header.stamp
+    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
 
 
-class PeerGate:
+def stamp(t_s: float) -> Time:
+    """``builtin_interfaces/Time`` of a time in seconds (nanosecond rounding)."""
+    ns = round(t_s * 1e9)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def stamp_of_ns(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def diagnostic(name: str, level: bytes, message: str, values: Mapping[str, Any], stamp_msg: Time) -> DiagnosticArray:
+    """A one-status ``DiagnosticArray`` (name ``sccdc/<node>``, values as text)."""
+    status = DiagnosticStatus(level=level, name=f"sccdc/{name}", message=message, hardware_id="sccdc")
+    status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp_msg
+    arr.status = [status]
+    return arr
+
+
+def gate_values(**gates: InputGate) -> dict[str, int]:
+    """The counters of input gates as diagnostic values, prefixed by the gate's name."""
+    out: dict[str, int] = {}
+    for prefix, gate in gates.items():
+        counters: GateCounters = gate.counters
+        out.update({f"{prefix}_{k}": v for k, v in counters.as_dict().items()})
+    return out
+
+
+def gate_level(*gates: InputGate) -> tuple[bytes, str]:
+    """WARN with the last reason when any gate rejected something, else OK."""
+    bad = [g for g in gates if g.counters.rejected_total]
+    if bad:
+        return DiagnosticStatus.WARN, "rejected input: " + bad[-1].last_reason
+    return DiagnosticStatus.OK, "inputs valid"
+
+
+def state_gate(cfg: cfgmod.Config) -> InputGate:
+    """The input gate of plant/state (x, the true x and Delta when simulated, the applied u)."""
+    n = cfg.n
+    return InputGate("plant/state", {"x": (n,), "x_true": (n, 0), "delta": (n, 0), "u": (1,)}, cfg.gate.max_abs)
+
+
+def state_fields(msg: Any) -> dict[str, tuple[float, ...]]:
+    return {"x": tuple(msg.x), "x_true": tuple(msg.x_true), "delta": tuple(msg.delta), "u": (msg.u_applied,)}
+
+
+class MatchGate:
     """Holds a node's first output until its publishers are matched with their subscribers.
 
     A sample published before a subscriber is matched is lost to it; in lockstep the plant
     re-sends its sample until answered, so a node that is not ready yet simply drops the
-    sample. Expected counts come from the stack's layout (who subscribes to what).
+    sample. ``expected`` is ``(publisher, subscribers, more with the recorder)``.
     """
 
-    def __init__(self, node: Node, cfg: cfgmod.Config, expected: list[tuple[Any, int, int]]) -> None:
-        rec = 1 if cfg["lockstep.recorder"] else 0
-        # in real time too: a sample published before its subscribers match is lost to them
-        self.enabled = bool(cfg["lockstep.wait"])
+    def __init__(self, node: Node, cfg: cfgmod.Config, expected: Sequence[tuple[Publisher, int, int]]) -> None:
+        rec = 1 if cfg.lockstep.recorder else 0
+        self.enabled = cfg.lockstep.wait  # in real time too: a sample published early is lost
         self.expected = [(pub, base + rec * per_rec) for pub, base, per_rec in expected]
         self.ready = not self.enabled
         self.node = node
@@ -226,7 +237,7 @@ class PeerGate:
         if not self.ready:
             self.ready = all(pub.get_subscription_count() >= want for pub, want in self.expected)
             if self.ready:
-                self.node.get_logger().info("every publisher matched; lockstep can start")
+                self.node.get_logger().info("every publisher matched; the loop can start")
             elif time.monotonic() - self._told > 2.0:
                 # a stall at start-up is a discovery problem; say where it is
                 self._told = time.monotonic()
@@ -237,40 +248,92 @@ class PeerGate:
         return self.ready
 
 
-def diagnostic(name: str, level: bytes, message: str, values: dict[str, Any], stamp_msg: Time) -> Any:
-    """A one-status ``DiagnosticArray`` (name ``sccdc/<node>``, values as text)."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+class SourceGate:
+    """The publisher gate of a node's inputs (:class:`~..core.gate.SourceCheck` on subscriptions)."""
 
-    status = DiagnosticStatus(level=level, name=f"sccdc/{name}", message=message, hardware_id="sccdc")
-    status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-    arr = DiagnosticArray()
-    arr.header.stamp = stamp_msg
-    arr.status = [status]
-    return arr
+    def __init__(self, node: Node, cfg: cfgmod.Config, subs: Mapping[str, Subscription]) -> None:
+        expected = cfg.gate.expected_publishers
+        self.node = node
+        self.subs = dict(subs)
+        self.check_ = SourceCheck({sub.topic_name: expected for sub in subs.values()}, enabled=expected > 0)
 
+    def trusted(self, now_s: float) -> bool:
+        """Whether every gated input has its expected publishers; logs an ERROR once per episode."""
+        if not self.check_.enabled:
+            return True
+        reason = self.check_.check({sub.topic_name: sub.get_publisher_count() for sub in self.subs.values()}, now_s)
+        if reason is None:
+            return True
+        if self.check_.changed:
+            self.node.get_logger().error(reason)
+        return False
 
-def gate_level(*gates: Any) -> tuple[bytes, str]:
-    """WARN with the last reason when any gate rejected something, else OK."""
-    from diagnostic_msgs.msg import DiagnosticStatus
-
-    bad = [g for g in gates if g.counters.rejected_total]
-    if bad:
-        return DiagnosticStatus.WARN, "rejected input: " + bad[-1].last_reason
-    return DiagnosticStatus.OK, "inputs valid"
-
-
-def stamp_ns(msg: Any) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-
-
-def stamp(t_s: float) -> Time:
-    """``builtin_interfaces/Time`` of a sim time in seconds (nanosecond rounding)."""
-    ns = round(t_s * 1e9)
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    @property
+    def reason(self) -> str:
+        return self.check_.reason
 
 
-def all_finite(values: Any) -> bool:
-    return all(-math.inf < v < math.inf for v in values)
+class StackNode(Node):
+    """A node of the stack: its parameters are the schema's, read from ``--params-file``.
+
+    Hooks with defaults, overridden where a node needs them: :meth:`accept` (validate a
+    runtime parameter change, on-set), :meth:`apply` (take it, post-set), :meth:`drain`
+    (record what is in flight when the run is over), :meth:`close` (at the end, while the
+    context is valid), :meth:`exit_code`, and :attr:`finished` (the process may stop).
+    """
+
+    def __init__(self, node_name: str, **kwargs: Any) -> None:
+        super().__init__(node_name, automatically_declare_parameters_from_overrides=True, **kwargs)
+        self.cfg = declare_config(self)
+        self._proposed: cfgmod.Config | None = None
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._post_set)
+
+    # -- hooks ------------------------------------------------------------------------------
+    finished = False
+
+    def accept(self, cfg: cfgmod.Config) -> str | None:
+        """A runtime change to ``cfg`` is acceptable (None) or refused (the reason)."""
+        return None
+
+    def apply(self, cfg: cfgmod.Config) -> None:
+        """Take an accepted change (post-set)."""
+        self.cfg = cfg
+
+    def drain(self, spin: Callable[[], None]) -> None:
+        """The run is over: record what is still in flight."""
+
+    def close(self) -> None:
+        """The node stops: report, flush, write (the context is still valid)."""
+
+    def exit_code(self) -> int:
+        return 0
+
+    # -- parameter services -------------------------------------------------------------------
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        raw = current_values(self)
+        for p in params:
+            if p.name not in raw and not p.name.startswith(cfgmod.CONSTANT_PREFIX):
+                try:
+                    cfgmod.declaration(p.name)
+                except ConfigError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+            raw[p.name] = _plain(p.value)
+        try:
+            new_cfg = cfgmod.make(raw, f"node {self.get_name()}")
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        reason = self.accept(new_cfg)
+        if reason:
+            self.get_logger().warning(f"parameter change refused: {reason}")
+            return SetParametersResult(successful=False, reason=reason)
+        self._proposed = new_cfg
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, params: list[Parameter]) -> None:
+        if self._proposed is not None:
+            cfg, self._proposed = self._proposed, None
+            self.apply(cfg)
 
 
 EXECUTORS = ("events", "single")
@@ -294,29 +357,52 @@ def make_executor(kind: str | None = None) -> Any:
     return SingleThreadedExecutor()
 
 
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` paths among ROS arguments."""
+    out = []
+    in_ros = False
+    for i, arg in enumerate(argv):
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg == "--params-file" and i + 1 < len(argv):
+            out.append(argv[i + 1])
+    return out
+
+
 def spin_nodes(
-    makes: list[Callable[[], Node]],
-    args: list[str] | None = None,
-    finished: Callable[[list[Node]], bool] | None = None,
+    makes: Sequence[Callable[[], StackNode]],
+    args: Sequence[str] | None = None,
+    finished: Callable[[Sequence[StackNode]], bool] | None = None,
     executor_kind: str | None = None,
 ) -> int:
     """The Jazzy ``main()`` of demo_nodes_py for one or several nodes on one executor.
 
-    Init, spin until SIGINT/SIGTERM (or ``finished(nodes)``), then let nodes with a
-    ``drain`` record what is still in flight; on the way out every node's ``close()`` runs
-    and ``exit_code()`` counts. A configuration error exits 2.
+    Init, spin until SIGINT/SIGTERM (or ``finished(nodes)``), then let the nodes
+    :meth:`~StackNode.drain`; on the way out every node's ``close()`` runs and
+    ``exit_code()`` counts. The exit code follows the project's contract: 2 for an invalid
+    configuration, 3 (with the traceback saved) for an internal error, 128+N after signal N.
     """
+    argv = list(sys.argv if args is None else args)
+    for path in params_files(argv):
+        try:
+            cfgmod.read_params_file(path)  # our strict reader first (see the module docstring)
+        except ConfigError as exc:
+            print(f"config error: {exc}", file=sys.stderr, flush=True)
+            return EXIT_INPUT
     # Our own signal handlers instead of rclpy's: rclpy's shuts the context down at once,
     # so what close() logs could not reach /rosout ("publisher's context is invalid").
     # Ours only ask the loop to stop; it ends between callbacks, as rclpy's does.
     stop: list[int] = []
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda sig, _frame: stop.append(sig))
-    nodes: list[Node] = []
+    nodes: list[StackNode] = []
     code = 0
     done = finished or (lambda _: False)
     executor: Any = None
+    name = os.path.basename(argv[0]) if argv else "node"
     try:
         executor = make_executor(executor_kind)
         for make in makes:
@@ -337,27 +423,28 @@ def spin_nodes(
                     raise
                 executor_errors += 1
                 nodes[0].get_logger().error(f"executor dropped a callback ({executor_errors} so far): {exc}")
-                code = 4
+                if executor_errors == 1:
+                    code = internal_error(name, exc)
         if done(nodes):
             for node in nodes:
-                drain = getattr(node, "drain", None)
-                if drain is not None:
-                    drain(lambda: executor.spin_once(timeout_sec=0.02))
+                node.drain(lambda: executor.spin_once(timeout_sec=0.02))
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        print(f"config error: {exc}", file=sys.stderr, flush=True)
-        code = 2
+        stop.append(signal.SIGINT)
+    except SccdcError as exc:
+        print(f"{name}: {exc.label}: {exc}", file=sys.stderr, flush=True)
+        code = exc.exit_code
+    except Exception as exc:  # the contract: one line and the saved traceback, never a raw one
+        code = internal_error(name, exc)
     finally:
         for node in nodes:
-            closer = getattr(node, "close", None)
-            if closer is not None:
-                closer()
-            exit_code = getattr(node, "exit_code", None)
-            code = code or (exit_code() if exit_code is not None else 0)
+            try:
+                node.close()
+            except Exception as exc:
+                code = code or internal_error(name, exc)
+            code = code or node.exit_code()
         if stop:
             # what close() had to say is out; after a signal, tear down in the order rclpy's
-            # own handler did (context first), which the many runs before this change used
+            # own handler does (context first)
             rclpy.try_shutdown()
         for node in nodes:
             if executor is not None:
@@ -366,9 +453,11 @@ def spin_nodes(
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
+    if stop and code == 0:
+        code = EXIT_SIGNAL_BASE + stop[0]
     return code
 
 
-def run(make: Callable[[], Node], args: list[str] | None = None) -> int:
+def run(make: Callable[[], StackNode], args: Sequence[str] | None = None) -> int:
     """``main()`` of a single-node executable."""
     return spin_nodes([make], args)

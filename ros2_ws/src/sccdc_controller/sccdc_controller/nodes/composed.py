@@ -10,11 +10,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import Any
+from collections.abc import Callable, Sequence
 
 from rclpy.utilities import remove_ros_args
 
-from .common import EXECUTORS, spin_nodes
+from .common import EXECUTORS, StackNode, spin_nodes
 
 
 def main(args: list[str] | None = None) -> int:
@@ -30,12 +30,16 @@ def main(args: list[str] | None = None) -> int:
     from .recorder_node import RecorderNode
     from .supervisor_node import SupervisorNode
 
-    makes: list[Any] = [RecorderNode, EsoNode, ControllerNode, PlantSimNode]
+    makes: list[Callable[[], StackNode]] = [RecorderNode, EsoNode, ControllerNode, PlantSimNode]
     if opts.supervisor:
         makes.insert(1, SupervisorNode)
-    # the recorder first: it decides when the run is over
-    return spin_nodes(makes, argv,
-                      finished=lambda nodes: bool(nodes and nodes[0].finished), executor_kind=opts.executor)
+
+    def finished(nodes: Sequence[StackNode]) -> bool:
+        # the recorder, first, decides when the run is over
+        return bool(nodes) and nodes[0].finished
+
+    return spin_nodes(makes, argv, finished=finished, executor_kind=opts.executor)
+
 
 if __name__ == "__main__":
     raise SystemExit(main())

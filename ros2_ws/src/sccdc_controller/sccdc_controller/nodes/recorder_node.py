@@ -1,15 +1,21 @@
 """Recorder node: every stack topic into split rosbag2 bags, with a sequence-number audit.
 
-Subscribes reliable + keep-all, takes the serialized bytes as they arrive (no decode and
-re-encode), reads only the sequence number and stamp of each message, and writes it at its
-header stamp (sim time in lockstep) into the current split (see :mod:`..bags`). A
-retransmitted sample (same topic, same sequence number) is written once. At the end it
-prints, per topic, recorded against published (the publisher's sequence numbers run
-0, 1, 2, ...) and writes ``recording.json``.
+Subscribes reliable + keep-all to the stack's topics (relative names: a namespace moves
+the recorder with its stack), takes the serialized bytes as they arrive and writes them
+unchanged, reading only the stamp and sequence numbers from the CDR (:mod:`.cdr`). A
+retransmitted sample (same topic, same sequence number) is written once.
 
-With ``bag.expect_samples = N`` it stops by itself once the N-th plant sample and the
-estimate, command and status answering it are recorded, or once a status reports a
-failure of the law.
+Time base: a lockstep bag is in sim time (a message's log time is its header stamp, the
+sample's time; ``clock`` is recorded); a real-time bag in system time (the log time is
+the receive time, as rosbag2 writes it; every stamp is the plant's wall clock).
+
+It also audits the sources: each topic's publisher count (one publisher per loop topic;
+on ``supervisor/stop`` one when a supervisor is configured, else none), and every stop,
+with whether it was honoured. At the end it writes ``recording.json``: per topic recorded
+against published (the publisher's sequence numbers run 0, 1, 2, ...), the stops, the
+untrusted sources. With ``bag.expect_samples = N`` it stops by itself once the N-th plant
+sample and what answers it are recorded, once a status reports a failure of the law, or
+once an honoured stop is recorded.
 """
 
 from __future__ import annotations
@@ -23,49 +29,50 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
 
 from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantState
 
 from .. import bags
 from ..core.errors import ConfigError
-from . import common
+from ..core.gate import SequenceAudit, stop_verdict
+from . import cdr, common, topics
 
-_TOPICS: tuple[tuple[str, Any], ...] = (
-    ("/plant/state", PlantState),
-    ("/eso/estimate", EsoEstimate),
-    ("/controller/command", ControlCommand),
-    ("/controller/status", ConstraintStatus),
-    ("/diagnostics", DiagnosticArray),
-    ("/clock", Clock),
-)
-_LOOP = ("/plant/state", "/eso/estimate", "/controller/command", "/controller/status")
+_CLASSES: dict[str, Any] = {
+    topics.STATE: PlantState, topics.ESTIMATE: EsoEstimate, topics.COMMAND: ControlCommand,
+    topics.STATUS: ConstraintStatus, topics.DIAGNOSTICS: DiagnosticArray, topics.CLOCK: Clock, topics.STOP: String,
+}
+_EMPTY_FAILURE = b"\x01\x00\x00\x00\x00"  # the CDR tail of a status whose failure string is empty
 
 
-class RecorderNode(common.ConfiguredNode):
+class RecorderNode(common.StackNode):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("recorder", **kwargs)
-        path = str(self.cfg["bag.path"])
+        cfg = self.cfg
+        path = cfg.bag.path
         if not path:
             raise ConfigError("bag.path: the recorder needs the directory of the bag to write")
         self.path = Path(path)
-        if self.path.exists():
+        if self.path.exists() or self.path.is_symlink():
             raise ConfigError(f"bag.path = {path!r} exists already; the recorder never overwrites")
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         self._writer_cls = Writer
-        self._plugin = StoragePlugin.MCAP if self.cfg["bag.storage"] == "mcap" else StoragePlugin.SQLITE3
+        self._plugin = StoragePlugin.MCAP if cfg.bag.storage == "mcap" else StoragePlugin.SQLITE3
         self.typestore = bags.writer_typestore()
-        self.split_ns = round(float(self.cfg["bag.split_s"]) * 1e9)
-        self.expect = int(self.cfg["bag.expect_samples"])
+        self.split_ns = round(cfg.bag.split_s * 1e9)
+        self.expect = cfg.bag.expect_samples
+        self.realtime = cfg.timing.mode == "realtime"
         self.writer: Any = None
         self.conns: dict[str, Any] = {}
         self.split_index = -1
         self.split_start_ns = 0
-        self.seen: dict[str, set[int]] = {t: set() for t in _LOOP}
-        self.counts = {t: 0 for t, _ in _TOPICS}
-        self.duplicates = {t: 0 for t, _ in _TOPICS}
-        self.answered: dict[str, int] = {t: -1 for t in _LOOP}
+        self.audits = {t: SequenceAudit() for t in topics.LOOP}
+        self.counts = {t: 0 for t in topics.RECORDED}
+        self.answered: dict[str, int] = {t: -1 for t in topics.LOOP}
         self.failure = ""
+        self.stops: list[dict[str, Any]] = []
+        self.untrusted: dict[str, dict[str, Any]] = {}
         self.finished = False
         self.draining = False
         self.last_t_s = 0.0
@@ -74,14 +81,21 @@ class RecorderNode(common.ConfiguredNode):
         self.last_report = time.monotonic()
         self.started_wall = time.monotonic()
         self.path.mkdir(parents=True)
-        for topic, cls in _TOPICS:
-            self.create_subscription(cls, topic, self._make_cb(topic, cls), common.STACK_QOS, raw=True)
-        self.get_logger().info(f"recording to {self.path} ({self.cfg['bag.storage']}, splits of "
-                               f"{self.cfg['bag.split_s']:g} s)")
+        self.subs: dict[str, Any] = {}
+        for topic in topics.RECORDED:
+            qos = common.STOP_QOS if topic == topics.STOP else common.STACK_QOS
+            self.subs[topic] = self.create_subscription(_CLASSES[topic], topic, self._make_cb(topic), qos, raw=True)
+        self.names = {t: sub.topic_name for t, sub in self.subs.items()}  # resolved: namespace and remaps
+        self.expected_publishers = {t: 1 for t in topics.LOOP}
+        if not self.realtime:
+            self.expected_publishers[topics.CLOCK] = 1
+        self.expected_publishers[topics.STOP] = 1 if cfg.supervisor.enabled else 0
+        self.get_logger().info(f"recording to {self.path} ({cfg.bag.storage}, splits of {cfg.bag.split_s:g} s, "
+                               f"{'system' if self.realtime else 'sim'} time)")
 
-    def _make_cb(self, topic: str, cls: Any) -> Any:
+    def _make_cb(self, topic: str) -> Any:
         def cb(data: bytes) -> None:
-            self.on_message(topic, cls, data)
+            self.on_message(topic, data)
         return cb
 
     def _open_split(self, stamp_ns: int) -> None:
@@ -89,53 +103,87 @@ class RecorderNode(common.ConfiguredNode):
             self.writer.close()
         self.split_index += 1
         self.split_start_ns = stamp_ns - (stamp_ns % self.split_ns) if self.split_ns else stamp_ns
-        writer = self._writer_cls(self.path / f"{self.split_index:03d}", version=9,
-                                  storage_plugin=self._plugin)
+        writer = self._writer_cls(self.path / f"{self.split_index:03d}", version=9, storage_plugin=self._plugin)
         writer.open()
-        self.conns = {t: writer.add_connection(t, bags.TYPE_OF_TOPIC[t], typestore=self.typestore)
-                      for t, _ in _TOPICS}
+        self.conns = {t: writer.add_connection(self.names[t], bags.TYPE_OF_TOPIC["/" + t], typestore=self.typestore)
+                      for t in topics.RECORDED}
         self.writer = writer
 
-    def on_message(self, topic: str, cls: Any, data: bytes) -> None:
+    def _audit_source(self, topic: str) -> None:
+        want = self.expected_publishers.get(topic)
+        if want is None or self.cfg.gate.expected_publishers == 0:
+            return
+        count = self.subs[topic].get_publisher_count()
+        if count != want and topic != topics.STOP:
+            entry = self.untrusted.setdefault(topic, {"topic": self.names[topic], "publishers": count,
+                                                      "expected": want, "node": "recorder",
+                                                      "first_t_s": self.last_t_s})
+            entry["publishers"] = max(entry["publishers"], count)
+            entry["last_t_s"] = self.last_t_s
+            if "told" not in entry:
+                entry["told"] = True
+                self.get_logger().error(f"untrusted source: {self.names[topic]} has {count} publishers "
+                                        f"(expected {want})")
+
+    def on_message(self, topic: str, data: bytes) -> None:
         if self.finished:
             return
-        msg = deserialize_message(data, cls)
-        st = msg.clock if topic == "/clock" else msg.header.stamp
-        stamp_ns = st.sec * 1_000_000_000 + st.nanosec
-        if topic in self.seen:
-            seq = int(msg.seq)
-            if seq in self.seen[topic]:
-                self.duplicates[topic] += 1
-                return
-            self.seen[topic].add(seq)
-            answered = int(msg.seq if topic == "/plant/state" else msg.state_seq)
+        try:
+            if topic == topics.CLOCK:
+                stamp_ns, seq, state_seq = cdr.clock_ns(data), -1, -1
+            elif topic in self.audits:
+                stamp_ns, seq, state_seq = cdr.stamp_and_seqs(data)
+            else:
+                stamp_ns, seq, state_seq = -1, -1, -1
+        except cdr.CdrError as exc:
+            self.get_logger().error(f"{self.names[topic]}: not recorded: {exc}", throttle_duration_sec=1.0)
+            return
+        self._audit_source(topic)
+        if topic in self.audits:
+            if not self.audits[topic].add(seq):
+                return  # a retransmission, recorded once
+            answered = seq if topic == topics.STATE else state_seq
             self.answered[topic] = max(self.answered[topic], answered)
-            if topic == "/controller/status" and msg.failure:
-                self.failure = str(msg.failure)
-        if self.writer is None or stamp_ns >= self.split_start_ns + self.split_ns:
-            self._open_split(stamp_ns)
-        self.writer.write(self.conns[topic], stamp_ns, data)
+            if topic == topics.STATUS and not data.endswith(_EMPTY_FAILURE):
+                msg = deserialize_message(data, ConstraintStatus)
+                if msg.failure:
+                    self.failure = str(msg.failure)
+        elif topic == topics.STOP:
+            self.on_stop(data)
+        log_ns = time.time_ns() if self.realtime else (stamp_ns if stamp_ns >= 0 else round(self.last_t_s * 1e9))
+        if self.writer is None or log_ns >= self.split_start_ns + self.split_ns:
+            self._open_split(log_ns)
+        self.writer.write(self.conns[topic], log_ns, data)
         self.counts[topic] += 1
-        if topic == "/plant/state":
-            self.last_t_s = stamp_ns / 1e9
-            self.wall_last = time.monotonic()
-            if self.wall_first is None:
-                self.wall_first = self.wall_last
+        if topic == topics.STATE:
+            self.last_t_s = stamp_ns / 1e9 if not self.realtime else self.last_t_s + self.cfg.dt_s
             now = time.monotonic()
+            self.wall_last = now
+            if self.wall_first is None:
+                self.wall_first = now
             if now - self.last_report > 0.5:
                 self.last_report = now
                 print(f"SCCDC_PROGRESS {self.last_t_s:.6f}", flush=True)
         if self.expect and not self.draining and self._complete():
             self.finished = True
 
+    def on_stop(self, data: bytes) -> None:
+        msg = deserialize_message(data, String)
+        verdict = stop_verdict(self.cfg.supervisor.enabled, self.subs[topics.STOP].get_publisher_count())
+        self.stops.append({"reason": str(msg.data)[:1000], "verdict": verdict, "t_s": self.last_t_s})
+        (self.get_logger().warning if verdict == "honoured" else self.get_logger().error)(
+            f"stop on {self.names[topics.STOP]} ({verdict}): {str(msg.data)[:300]}")
+
     def _complete(self) -> bool:
+        if any(s["verdict"] == "honoured" for s in self.stops):
+            return True
         if self.failure:
-            return self.answered["/controller/status"] >= self.answered["/plant/state"] >= 0
+            return self.answered[topics.STATUS] >= self.answered[topics.STATE] >= 0
         last = self.expect - 1
-        return all(self.answered[t] >= last for t in _LOOP)
+        return all(self.answered[t] >= last for t in topics.LOOP)
 
     def drain(self, spin: Any, seconds: float = 0.3) -> None:
-        """Keep recording what is still in flight (clock, diagnostics) for a moment."""
+        """Keep recording what is still in flight (clock, diagnostics, a failure status) for a moment."""
         self.finished = False
         self.draining = True
         end = time.monotonic() + seconds
@@ -145,26 +193,32 @@ class RecorderNode(common.ConfiguredNode):
 
     def audit(self) -> dict[str, Any]:
         """Recorded against published per topic, from the publishers' sequence numbers."""
-        topics: dict[str, Any] = {}
+        doc_topics: dict[str, Any] = {}
         ok = True
-        for topic, _ in _TOPICS:
-            entry: dict[str, Any] = {"recorded": self.counts[topic], "duplicates": self.duplicates[topic]}
-            if topic in self.seen:
-                seqs = self.seen[topic]
-                published = (max(seqs) + 1) if seqs else 0
-                missing = published - len(seqs)
-                entry.update(published=published, missing=missing)
-                ok = ok and missing == 0
-            topics[topic] = entry
-        return {"recorded_equals_published": ok, "topics": topics, "splits": self.split_index + 1,
-                "failure": self.failure or None, "storage": self.cfg["bag.storage"],
+        for topic in topics.RECORDED:
+            entry: dict[str, Any] = {"recorded": self.counts[topic]}
+            a = self.audits.get(topic)
+            if a is not None:
+                entry.update(published=a.published, missing=a.missing, duplicates=a.duplicates)
+                ok = ok and a.missing == 0
+            doc_topics["/" + topic] = entry
+        return {"recorded_equals_published": ok, "topics": doc_topics, "splits": self.split_index + 1,
+                "failure": self.failure or None, "storage": self.cfg.bag.storage,
+                "time_base": "system" if self.realtime else "sim",
+                "namespace": self.get_namespace(),
+                "stopped": next((s["reason"] for s in self.stops if s["verdict"] == "honoured"), None),
+                "stops": self.stops,
+                "untrusted_sources": [{k: v for k, v in e.items() if k != "told"} for e in self.untrusted.values()],
                 "wall_s": time.monotonic() - self.started_wall,
                 # first to last plant sample seen: the loop's own time, start-up excluded
                 "loop_wall_s": (self.wall_last - self.wall_first) if self.wall_first is not None else 0.0}
 
     def exit_code(self) -> int:
-        """3 when the sequence audit found messages missing."""
-        return 0 if self.audit()["recorded_equals_published"] else 3
+        """1 when a message is missing, a source was untrusted or a stop came from elsewhere."""
+        doc = self.audit()
+        bad = not doc["recorded_equals_published"] or doc["untrusted_sources"] or any(
+            s["verdict"] != "honoured" for s in doc["stops"])
+        return 1 if bad else 0
 
     def close(self) -> None:
         if self.writer is not None:
@@ -172,10 +226,9 @@ class RecorderNode(common.ConfiguredNode):
             self.writer = None
         doc = self.audit()
         (self.path / "recording.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-        verdict = "recorded == published on every topic" if doc["recorded_equals_published"] else \
-            "MESSAGES MISSING"
-        lines = [f"{t}: {e['recorded']} recorded" + (f" of {e['published']} published" if "published" in e
-                                                      else "") for t, e in doc["topics"].items()]
+        verdict = "recorded == published on every topic" if doc["recorded_equals_published"] else "MESSAGES MISSING"
+        lines = [f"{t}: {e['recorded']} recorded" + (f" of {e['published']} published" if "published" in e else "")
+                 for t, e in doc["topics"].items()]
         self.get_logger().info(f"bag closed ({doc['splits']} splits): {verdict}; " + "; ".join(lines))
 
 

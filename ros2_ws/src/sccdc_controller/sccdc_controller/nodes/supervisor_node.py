@@ -4,54 +4,54 @@ It shares no code path with the controller: it reads ``plant/state`` and ``plant
 only. When some ``|x_i| > (1 - supervisor.margin) k_ci`` it trips: it publishes a latched
 stop on ``supervisor/stop`` (reliable, transient-local, so a late subscriber still gets
 it) with the reason. The plant honours it (it stops advancing and holds its state), the
-controller reports it on ``/diagnostics`` and in its status, which ends a lockstep run.
-The check runs on every sample, so the trip is published in the period of the breach.
+controller reports it in its status, and the recorder ends the run, which then exits 1.
+A state it cannot trust (refused by its input gate, or from a second publisher) is no
+evidence of safety: it trips on that too. The check runs on every sample, so the trip is
+published in the period of the breach.
 """
 
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+import time
+
 from std_msgs.msg import String
 
 from sccdc_msgs.msg import PlantState
 
-from ..core.gate import InputGate, Verdict
-from . import common
-
-TOPIC_STOP = "supervisor/stop"
-#: latched: the stop stays valid for whoever subscribes later
-STOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from ..core.gate import Verdict
+from . import common, topics
 
 
-class SupervisorNode(common.ConfiguredNode):
+class SupervisorNode(common.StackNode):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("supervisor", **kwargs)
-        self.n = self.cfg.n
-        margin = float(self.cfg["supervisor.margin"])
-        self.limits = tuple((1.0 - margin) * float(k) for k in self.cfg["plant.k_c"])
-        self.gate = InputGate("plant/state", {"x": (self.n,)}, float(self.cfg["gate.max_abs"]))
+        margin = self.cfg.supervisor.margin
+        self.limits = tuple((1.0 - margin) * k for k in self.cfg.plant.k_c)
+        self.gate = common.state_gate(self.cfg)
         self.tripped: str | None = None
-        self.trip_seq: int | None = None
-        self.stop_pub = self.create_publisher(String, TOPIC_STOP, STOP_QOS)
-        self.create_subscription(PlantState, common.TOPIC_STATE, self.on_state, common.STACK_QOS)
+        self.stop_pub = self.create_publisher(String, topics.STOP, common.STOP_QOS)
+        self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, common.STACK_QOS)
+        self.sources = common.SourceGate(self, self.cfg, {"state": self.state_sub})
         self.get_logger().info(f"watching |x_i| <= {[round(v, 6) for v in self.limits]}")
 
     def on_state(self, msg: PlantState) -> None:
         if self.tripped is not None:
             return
-        verdict = self.gate.check(msg.seq, common.stamp_ns(msg), {"x": tuple(msg.x)})
-        if verdict is Verdict.REJECT:
-            # a state the gate refuses is no evidence of safety: the supervisor trips on it
-            self.trip(msg.seq, f"invalid plant state ({self.gate.last_reason})")
+        if not self.sources.trusted(time.monotonic()):
+            self.trip(f"{self.sources.reason} at sample {msg.seq}")
             return
+        verdict = self.gate.check(msg.seq, common.stamp_ns(msg), common.state_fields(msg))
+        if verdict is Verdict.REJECT:
+            self.trip(f"invalid plant state ({self.gate.last_reason}) at sample {msg.seq}")
+            return
+        # the measured state, as a real supervisor sees it (x_true exists in simulation only)
         for i, (v, lim) in enumerate(zip(msg.x, self.limits, strict=True)):
             if abs(v) > lim:
-                self.trip(msg.seq, f"|x{i + 1}| = {abs(v):.6g} > {lim:.6g} at sample {msg.seq}")
+                self.trip(f"|x{i + 1}| = {abs(v):.6g} > {lim:.6g} at sample {msg.seq}")
                 return
 
-    def trip(self, seq: int, reason: str) -> None:
-        self.tripped, self.trip_seq = reason, seq
+    def trip(self, reason: str) -> None:
+        self.tripped = reason
         self.stop_pub.publish(String(data=f"supervisor stop: {reason}"))
         self.get_logger().error(f"TRIPPED: {reason}")
 

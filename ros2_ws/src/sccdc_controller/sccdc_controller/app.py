@@ -1,0 +1,246 @@
+"""What every command shares: the exit-code contract, output paths, progress lines.
+
+:func:`guarded` runs a command under the contract of :mod:`.core.errors`: 0 good, 1 a bad
+result, 2 invalid input naming what is valid, 3 an internal error (one line, and the
+file the traceback was saved to), 128+N on signal N. No raw traceback reaches a user.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any, TextIO
+
+from .core.errors import (
+    EXIT_INTERNAL,
+    EXIT_SIGNAL_BASE,
+    InputError,
+    SccdcError,
+)
+from .core.laws import cache_dir
+
+CONTRACT = """exit codes: 0 done and good; 1 it ran and the result is bad (infeasible, a constraint
+violated, a barrier crossed, a forged source, a stop); 2 invalid input or environment (the
+message names the parameter or file and what is valid); 3 internal error (one line and the
+file the traceback was saved to); 128+N ended by signal N"""
+
+
+class Interrupted(BaseException):
+    """A signal turned into an exception (BaseException: no ``except Exception`` eats it)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def signals_raise(signums: tuple[int, ...] = (signal.SIGTERM, signal.SIGHUP)) -> Iterator[None]:
+    """Turn the given signals into :class:`Interrupted` while the block runs (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, _frame: Any) -> None:
+        raise Interrupted(signum)
+
+    old = {s: signal.signal(s, handler) for s in signums}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def crash_dir() -> Path:
+    return cache_dir() / "crashes"
+
+
+def save_traceback(command: str, exc: BaseException) -> Path | None:
+    """Write the traceback of ``exc`` to a file of its own; its path (None if nothing writable)."""
+    text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for base in (crash_dir(), Path("/tmp")):  # noqa: S108 - the fallback when the cache is not writable
+        try:
+            base.mkdir(parents=True, exist_ok=True)
+            path = base / f"{command}-{stamp}-{os.getpid()}.txt"
+            path.write_text(f"{command}: {' '.join(sys.argv)}\n{text}", encoding="utf-8")
+            return path
+        except OSError:
+            continue
+    return None
+
+
+def internal_error(command: str, exc: BaseException, err: TextIO | None = None) -> int:
+    """Report an unexpected exception in one line, the traceback saved to a file; exit code 3."""
+    path = save_traceback(command, exc)
+    where = f"; traceback saved to {path}" if path else "; the traceback could not be saved"
+    text = str(exc).splitlines()[0][:300] if str(exc) else ""
+    print(f"{command}: internal error: {type(exc).__name__}{': ' + text if text else ''}{where}",
+          file=err or sys.stderr, flush=True)
+    return EXIT_INTERNAL
+
+
+def guarded(command: str, fn: Callable[[], int]) -> int:
+    """Run ``fn`` under the exit-code contract (see the module docstring)."""
+    try:
+        with signals_raise():
+            return int(fn())
+    except SccdcError as exc:
+        print(f"{command}: {exc.label}: {exc}", file=sys.stderr, flush=True)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"{command}: interrupted (SIGINT)", file=sys.stderr, flush=True)
+        return EXIT_SIGNAL_BASE + signal.SIGINT
+    except Interrupted as sig:
+        print(f"{command}: interrupted ({signal.Signals(sig.signum).name})", file=sys.stderr, flush=True)
+        return EXIT_SIGNAL_BASE + sig.signum
+    except BrokenPipeError:
+        # the reader of our output went away (``| head``): the shell's convention
+        with contextlib.suppress(OSError):
+            sys.stderr.close()
+        return EXIT_SIGNAL_BASE + signal.SIGPIPE
+    except SystemExit:
+        raise  # argparse: 0 for --help, 2 for a usage error, with its own message
+    except RecursionError as exc:
+        return internal_error(command, exc)
+    except Exception as exc:  # the contract: no raw traceback, whatever the input
+        return internal_error(command, exc)
+
+
+
+
+# ------------------------------------------------------------------------------------
+# output paths: checked before any work, never overwriting an earlier run
+# ------------------------------------------------------------------------------------
+def _writable_dir(path: Path, what: str) -> None:
+    probe = path / f".sccdc-write-probe-{os.getpid()}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"{what} {path}: not writable ({exc.strerror or exc})") from None
+
+
+def fresh_dir(path: str | Path, what: str) -> Path:
+    """A directory to write into: new, or existing and empty; created now and checked writable."""
+    p = Path(path)
+    if p.is_symlink() and not p.exists():
+        raise InputError(f"{what} {p}: a dangling symbolic link (to {os.readlink(p)}); choose another path")
+    if p.exists():
+        if not p.is_dir():
+            raise InputError(f"{what} {p}: exists and is not a directory; choose a new directory")
+        entries = [e.name for e in p.iterdir()]
+        if entries:
+            shown = ", ".join(sorted(entries)[:5]) + (", ..." if len(entries) > 5 else "")
+            raise InputError(f"{what} {p}: holds files of an earlier run ({shown}); they are never overwritten: "
+                             "choose a new or empty directory")
+    else:
+        try:
+            p.mkdir(parents=True)
+        except OSError as exc:
+            raise InputError(f"{what} {p}: cannot be created ({exc.strerror or exc})") from None
+    _writable_dir(p, what)
+    return p
+
+
+def fresh_file(path: str | Path, what: str) -> Path:
+    """A file to write: must not exist; its directory exists (or is created) and is writable."""
+    p = Path(path)
+    if p.is_symlink() or p.exists():
+        kind = "a directory" if p.is_dir() else "a file"
+        raise InputError(f"{what} {p}: {kind} exists already; it is never overwritten: choose a new name")
+    parent = p.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{what} {p}: its directory cannot be created ({exc.strerror or exc})") from None
+    if not parent.is_dir():
+        raise InputError(f"{what} {p}: {parent} is not a directory")
+    _writable_dir(parent, what)
+    return p
+
+
+def new_run_dir(base: str | Path) -> Path:
+    """``base/<date>-<time>`` (with a suffix if taken): the default output of one run.
+
+    A ``latest`` link in ``base`` points at it, so the newest figures are at a fixed path.
+    """
+    root = Path(base)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for k in range(1000):
+        cand = root / (stamp if k == 0 else f"{stamp}-{k}")
+        if not cand.exists() and not cand.is_symlink():
+            out = fresh_dir(cand, "--out")
+            link = root / "latest"
+            with contextlib.suppress(OSError):
+                if link.is_symlink():
+                    link.unlink()
+                if not link.exists():
+                    link.symlink_to(cand.name)
+            return out
+    raise InputError(f"--out: no free run directory under {root}")
+
+
+# ------------------------------------------------------------------------------------
+# progress
+# ------------------------------------------------------------------------------------
+class Progress:
+    """A progress line: live on a terminal, a line per tenth of the work otherwise."""
+
+    def __init__(self, what: str, total: float, unit: str = "", stream: TextIO | None = None) -> None:
+        self.what = what
+        self.total = total
+        self.unit = unit
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty()
+        self.start = time.monotonic()
+        self.next_tenth = 0.1
+        self.last_draw = 0.0
+        self.open = False
+
+    def __call__(self, done: float, extra: str = "") -> None:
+        frac = done / self.total if self.total else 1.0
+        now = time.monotonic()
+        if self.tty:
+            if now - self.last_draw < 0.1 and frac < 1.0:
+                return
+        elif frac + 1e-12 < self.next_tenth:
+            return
+        self.last_draw = now
+        elapsed = now - self.start
+        rate = done / elapsed if elapsed > 0 else 0.0
+        text = (f"  {self.what}: {done:,.6g} / {self.total:,.6g}{self.unit} ({100 * frac:5.1f} %), "
+                f"{rate:,.3g}{self.unit}/s, {elapsed:.0f} s{(', ' + extra) if extra else ''}")
+        if self.tty:
+            print(f"\r{text}\x1b[K", end="", file=self.stream, flush=True)
+            self.open = True
+        else:
+            print(text, file=self.stream, flush=True)
+            self.next_tenth = (int(frac * 10) + 1) / 10
+        if frac >= 1.0:
+            self.close()
+
+    def close(self) -> None:
+        if self.open:
+            print(file=self.stream, flush=True)
+            self.open = False
+
+
+def derivation_progress(stream: TextIO | None = None) -> Callable[[int, int, float], None]:
+    """A :data:`~.core.laws.DeriveProgress` that speaks once a derivation has taken 2 s."""
+    out = stream or sys.stderr
+
+    def show(i: int, n: int, seconds: float) -> None:
+        if seconds >= 2.0:
+            nxt = "u" if i + 1 == n else f"alpha_{i + 1}"
+            print(f"  deriving the law: step {i} of {n} done after {seconds:.1f} s"
+                  + (f"; {nxt} next" if i < n else ""), file=out, flush=True)
+
+    return show

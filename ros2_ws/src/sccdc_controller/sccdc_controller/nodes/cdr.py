@@ -1,0 +1,52 @@
+"""Fields read straight from serialized (CDR) messages, without building message objects.
+
+The recorder takes every message as the bytes that arrived and writes them unchanged; it
+needs only the stamp and the sequence numbers, which sit at fixed places after the
+``std_msgs/Header``: the 4-byte encapsulation header, ``stamp.sec`` (int32),
+``stamp.nanosec`` (uint32), ``frame_id`` (uint32 length with its NUL, then the bytes),
+then ``seq`` and ``state_seq`` (uint64, 8-aligned relative to the end of the encapsulation
+header). Deserializing every message for this was a quarter of a composed cycle.
+"""
+
+from __future__ import annotations
+
+import struct
+
+_HEADER = struct.Struct("<iiI")  # sec, nanosec (read as int, it is < 1e9), frame_id length
+_U64X2 = struct.Struct("<QQ")
+_CLOCK = struct.Struct("<iI")
+
+
+class CdrError(ValueError):
+    """The bytes are not a message of the expected layout."""
+
+
+def _check(data: bytes) -> None:
+    if len(data) < 16 or data[0] != 0 or data[1] not in (0, 1):
+        raise CdrError("not a CDR message (short, or no CDR encapsulation header)")
+    if data[1] != 1:
+        raise CdrError("big-endian CDR is not read here")
+
+
+def stamp_and_seqs(data: bytes) -> tuple[int, int, int]:
+    """``(stamp_ns, seq, state_seq)`` of a message that starts with a Header and two uint64.
+
+    For PlantState ``state_seq`` is the next field's bytes and meaningless; the caller
+    uses ``seq`` there.
+    """
+    _check(data)
+    sec, nsec, length = _HEADER.unpack_from(data, 4)
+    end = 16 + length  # absolute offset after frame_id
+    start = 4 + ((end - 4 + 7) & ~7)  # 8-aligned relative to the payload start
+    if start + 16 > len(data) or length > len(data):
+        raise CdrError("truncated header or sequence numbers")
+    seq, state_seq = _U64X2.unpack_from(data, start)
+    return sec * 1_000_000_000 + nsec, seq, state_seq
+
+
+def clock_ns(data: bytes) -> int:
+    """The time of a ``rosgraph_msgs/Clock``."""
+    if len(data) < 12 or data[1] != 1:
+        raise CdrError("not a little-endian CDR Clock")
+    sec, nsec = _CLOCK.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nsec
