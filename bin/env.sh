@@ -16,6 +16,10 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then export SCCDC_DOMAIN_PER_RUN=1; fi
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
 export MPLBACKEND="${MPLBACKEND:-Agg}"
+# Python never puts the working folder (or a script's folder) on the import path: a yaml.py
+# or rclpy.py in the folder a command is started from must not run (python -P, for every
+# process these scripts start, the nodes included)
+export PYTHONSAFEPATH=1
 # Fast DDS over UDP loopback only (config/dds/fastdds_udp_only.xml): a process killed with
 # SIGKILL leaves its shared-memory ports in /dev/shm, and later participants of the same
 # domain were seen to hang at creation on them (nodes that never logged a line).

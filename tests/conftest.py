@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -43,3 +44,20 @@ def _private_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest
 
 EXAMPLES = ROOT / "config"
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture
+def figure(request: pytest.FixtureRequest) -> Any:
+    """``figure(key, value, text)``: a figure of this test, printed and, under
+    ``$SCCDC_FIGURES``, appended to that JSON-lines file for docs/reliability.md."""
+    import json
+
+    def record(key: str, value: Any, text: str = "") -> None:
+        print(text or f"{key}: {value}")
+        path = os.environ.get("SCCDC_FIGURES")
+        if path:
+            with open(path, "a", encoding="utf-8") as f:
+                f.write(json.dumps({"test": request.node.nodeid, "key": key, "value": value,
+                                    "text": text or f"{key}: {value}"}) + "\n")
+
+    return record

@@ -250,8 +250,7 @@ CASES = [
 
 @pytest.mark.parametrize(("kind", "level"), CASES)
 def test_watchdog_puts_the_loop_in_safe_mode_under_faults_and_recovers(
-    kind: str, level: float, ros: None, tmp_path: Path
-) -> None:
+    kind: str, level: float, ros: None, tmp_path: Path, figure: Any) -> None:
     out = _run_case(kind, level)
     label = {"drop": f"drop {level:g} %", "delay": f"delay {level:g} periods"}.get(kind, kind)
     safe = out.safe_times()
@@ -268,8 +267,9 @@ def test_watchdog_puts_the_loop_in_safe_mode_under_faults_and_recovers(
                    f"{nominal_episodes} safe-mode episodes in the {NOMINAL_S:g} s before the fault")
     if not during:
         assert kind in ("drop", "delay"), f"{kind}: the watchdog never tripped"
-        print(f"fault {label}: inputs never staler than the watchdog's limits, no safe mode; {common_text}; "
-              f"{out.seen.dropped} samples dropped")
+        figure(f"fault_{label}", None,
+               f"fault {label}: inputs never staler than the watchdog's limits, no safe mode; {common_text}; "
+               f"{out.seen.dropped} samples dropped")
         assert worst < 1.0
         return
     first_safe = during[0]
@@ -295,7 +295,8 @@ def test_watchdog_puts_the_loop_in_safe_mode_under_faults_and_recovers(
         back = again[0] - out.t_end
         recovered = (f"{1e3 * back:.0f} ms after the fault ended" if back > 0
                      else "within the fault (the stale spell was shorter)")
-    print(f"fault {label}: detection {detection_ms:.1f} ms, safe mode {to_safe_ms:.1f} ms after the "
-          f"fault began, {out.episodes(out.t_fault, math.inf)} safe-mode episodes, law acting again "
-          f"{recovered}; {common_text}")
+    figure(f"fault_{label}", detection_ms,
+           f"fault {label}: detection {detection_ms:.1f} ms, safe mode {to_safe_ms:.1f} ms after the "
+           f"fault began, {out.episodes(out.t_fault, math.inf)} safe-mode episodes, law acting again "
+           f"{recovered}; {common_text}")
     assert worst < 1.0

@@ -112,8 +112,7 @@ def test_launch_file_parses_and_names_existing_executables_and_params() -> None:
     [("example1", "sccdc", False), ("example2", "sccdc", False), ("example2", "pi", True)],
 )
 def test_lockstep_over_ros_reproduces_the_offline_simulation(
-    example: str, law: str, composed: bool, tmp_path: Path
-) -> None:
+    example: str, law: str, composed: bool, tmp_path: Path, figure: Any) -> None:
     config = str(EXAMPLES / f"{example}.yaml")
     duration = 0.05
     bag = tmp_path / "bag"
@@ -126,7 +125,7 @@ def test_lockstep_over_ros_reproduces_the_offline_simulation(
     np.testing.assert_allclose(rec.u, offline.u, rtol=0, atol=1e-9)
     np.testing.assert_allclose(rec.q, offline.q, rtol=0, atol=1e-9)
     worst = float(np.max(np.abs(rec.x - offline.x)))
-    print(f"{example}/{law} composed={composed}: max |x_ros - x_offline| = {worst:.3g}")
+    figure("lockstep_equal", worst, f"{example}/{law} composed={composed}: max |x_ros - x_offline| = {worst:.3g}")
     audit = json.loads((bag / "recording.json").read_text())
     assert audit["recorded_equals_published"] is True
     for topic in ("/plant/state", "/eso/estimate", "/controller/command", "/controller/status"):
@@ -452,7 +451,7 @@ def _hostile_classes(good: list[float]) -> dict[str, Callable[[int, int], tuple[
 
 
 def test_hostile_messages_are_rejected_counted_and_never_reach_the_command(
-    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None], figure: Any
 ) -> None:
     h, _config, _, states, estimates = _golden_controller(tmp_path, ros_context)
     outputs: list[float] = []
@@ -480,15 +479,17 @@ def test_hostile_messages_are_rejected_counted_and_never_reach_the_command(
             gate = h.node.state_gate if stream == "state" else h.node.est_gate
             _spin_until(h.ex, lambda g=gate, st=stream: g.counters.rejected_total >= sent[st], 60)
         gate = h.node.state_gate if stream == "state" else h.node.est_gate
-        print(f"hostile {stream} messages: sent {sent[stream]}, rejected {gate.counters.rejected_total}: "
-              f"{gate.counters.rejected}")
+        figure(f"hostile_{stream}", gate.counters.rejected_total,
+               f"hostile {stream} messages: sent {sent[stream]}, rejected {gate.counters.rejected_total}: "
+               f"{gate.counters.rejected}")
         assert gate.counters.rejected_total == sent[stream]
     # the loop goes on with the next valid sample; nothing non-finite was ever commanded
     nxt = states[6]
     u = h.step(_to_rclpy(nxt, PlantState), _to_rclpy(estimates[nxt.seq], EsoEstimate))
     assert math.isfinite(u)
     assert outputs and all(math.isfinite(v) for v in outputs)
-    print(f"commands published: {len(outputs)}, non-finite: 0, controller crashed: no")
+    figure("hostile_commands", len(outputs),
+           f"commands published: {len(outputs)}, non-finite: 0, controller crashed: no")
     h.close()
 
 
@@ -527,8 +528,7 @@ def _abuse_values(decl: cfgmod.Param, current: Any) -> list[tuple[str, Any]]:
 
 
 def test_every_parameter_refuses_abuse_at_runtime_and_from_yaml(
-    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
-) -> None:
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None], figure: Any) -> None:
     config = EXAMPLES / "example2.yaml"
     ros_context(config, ["controller.law:=sccdc"])
     h = _ControllerHarness()
@@ -549,7 +549,8 @@ def test_every_parameter_refuses_abuse_at_runtime_and_from_yaml(
             assert not ok, (decl.name, label, value)
     after = {n: p.value for n, p in h.node.get_parameters_by_prefix("").items()}
     assert all(np.array_equal(np.asarray(before[n]), np.asarray(after[n])) for n in before)
-    print(f"runtime parameter abuse: attempted {attempted}, refused {refused}, state unchanged")
+    figure("parameter_abuse_runtime", refused,
+           f"runtime parameter abuse: attempted {attempted}, refused {refused}, state unchanged")
     h.close()
     # the YAML path: the same validation every node runs at start-up
     base = cfgmod.read_params_file(config)
@@ -569,11 +570,12 @@ def test_every_parameter_refuses_abuse_at_runtime_and_from_yaml(
                 refused += 1
                 assert decl.name in str(exc)
     assert refused == attempted
-    print(f"YAML parameter abuse: attempted {attempted}, refused {refused}")
+    figure("parameter_abuse_yaml", refused, f"YAML parameter abuse: attempted {attempted}, refused {refused}")
 
 
 @pytest.mark.parametrize("name", ["example1_sccdc", "example2_fnrcdc"])
-def test_corrupt_bags_give_a_clear_error_naming_the_file_and_never_crash(name: str, tmp_path: Path) -> None:
+def test_corrupt_bags_give_a_clear_error_naming_the_file_and_never_crash(name: str, tmp_path: Path,
+                                                                        figure: Any) -> None:
     rng = np.random.default_rng(5)
     split_src = GOLDEN / name / "000"
     data_name = next(p.name for p in split_src.iterdir() if p.suffix in (".mcap", ".db3"))
@@ -607,14 +609,14 @@ def test_corrupt_bags_give_a_clear_error_naming_the_file_and_never_crash(name: s
         except Exception as exc:
             uncaught += 1
             print(f"{name}: {label}: uncaught {type(exc).__name__}: {exc}")
-    print(f"{name}: {len(cases)} corrupt bags, {errors} clear errors, {uncaught} uncaught exceptions, "
-          f"{len(cases) - errors - uncaught} still readable (flips inside payload values)")
+    figure(f"corrupt_bags_{name}", errors,
+           f"{name}: {len(cases)} corrupt bags, {errors} clear errors, {uncaught} uncaught exceptions, "
+           f"{len(cases) - errors - uncaught} still readable (flips inside payload values)")
     assert uncaught == 0
 
 
 def test_forged_publisher_on_the_state_topic_is_detected_and_not_acted_on(
-    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
-) -> None:
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None], figure: Any) -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
     h, _config, _, states, estimates = _golden_controller(tmp_path, ros_context)
@@ -633,7 +635,8 @@ def test_forged_publisher_on_the_state_topic_is_detected_and_not_acted_on(
     _spin_until(h.ex, lambda: any(d.level == DiagnosticStatus.ERROR and "forged" in d.message for d in diags))
     latency = time.monotonic() - detect_start
     assert 1 not in h.commands  # nothing was computed from either stream
-    print(f"forged publisher: detected and reported in {latency * 1e3:.1f} ms, commands withheld: "
+    figure("forged_state", None,
+           f"forged publisher: detected and reported in {latency * 1e3:.1f} ms, commands withheld: "
           f"{h.node.sources.check_.withheld}, commands sent for the forged sample: 0")
     h.ex.remove_node(forger)
     forger.destroy_node()
@@ -646,7 +649,7 @@ def test_forged_publisher_on_the_state_topic_is_detected_and_not_acted_on(
 # ------------------------------------------------------------------------------------
 # safety supervisor (issue 5, test 5)
 # ------------------------------------------------------------------------------------
-def test_supervisor_trips_within_one_period_of_a_breach_and_stops_the_plant(tmp_path: Path) -> None:
+def test_supervisor_trips_within_one_period_of_a_breach_and_stops_the_plant(tmp_path: Path, figure: Any) -> None:
     # RFC on Example 1 has no model or disturbance compensation: x2 leaves |x2| <= 40
     bag = tmp_path / "bag"
     runner.run_stack(str(EXAMPLES / "example1.yaml"), "rfc", 0.05, 1e-4, bag, [], composed=True, quiet=True,
@@ -657,20 +660,20 @@ def test_supervisor_trips_within_one_period_of_a_breach_and_stops_the_plant(tmp_
     assert failures and failures[0].failure.startswith("supervisor stop: |x2|")
     trip_sample = int(failures[0].failure.split("at sample ")[1])
     last_sample = max(states)
-    print(f"supervisor: breach at sample {breach}, trip published at sample {trip_sample} "
+    figure("supervisor_trip", None, f"supervisor: breach at sample {breach}, trip published at sample {trip_sample} "
           f"(latency {trip_sample - breach} periods), plant's last sample {last_sample}")
     assert trip_sample == breach
     assert last_sample <= breach + 1  # the plant advanced at most the period already under way
 
 
-def test_supervisor_does_not_trip_in_a_nominal_run(tmp_path: Path) -> None:
+def test_supervisor_does_not_trip_in_a_nominal_run(tmp_path: Path, figure: Any) -> None:
     bag = tmp_path / "bag"
     runner.run_stack(str(EXAMPLES / "example1.yaml"), "sccdc", 0.1, 1e-4, bag, [], composed=True, quiet=True,
                      supervisor=True)
     assert not [m for m in _recorded(bag, "/controller/status") if m.failure]
     audit = json.loads((bag / "recording.json").read_text())
     assert audit["recorded_equals_published"] and audit["topics"]["/plant/state"]["recorded"] == 1001
-    print("supervisor: 0 false trips in 1000 nominal periods")
+    figure("supervisor_nominal", 0, "supervisor: 0 false trips in 1000 nominal periods")
 
 
 # ------------------------------------------------------------------------------------
@@ -678,8 +681,7 @@ def test_supervisor_does_not_trip_in_a_nominal_run(tmp_path: Path) -> None:
 # ------------------------------------------------------------------------------------
 @pytest.mark.parametrize("kill_after_s", [1.2, 1.9])
 def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_readable(
-    kill_after_s: float, tmp_path: Path
-) -> None:
+    kill_after_s: float, tmp_path: Path, figure: Any) -> None:
     import os
     import signal
 
@@ -715,7 +717,8 @@ def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_rea
         seqs += [int(m.seq) for t, _, m in bags.messages(d, ("/plant/state",)) if t == "/plant/state"]
     assert seqs == list(range(len(seqs)))
     assert len(seqs) % per_split == 0 or len(seqs) % per_split == 1  # closed splits end at a split boundary
-    print(f"recorder SIGKILL after {kill_after_s:g} s: {len(closed)} closed splits readable, {len(seqs)} samples "
+    figure("recorder_kill", None,
+           f"recorder SIGKILL after {kill_after_s:g} s: {len(closed)} closed splits readable, {len(seqs)} samples "
           f"kept, lost at most the open split ({per_split} samples = {split_s:g} s)")
 
 
@@ -739,8 +742,7 @@ def test_real_time_mode_paces_the_plant_by_the_wall_clock(tmp_path: Path) -> Non
 # observer health (issue 5)
 # ------------------------------------------------------------------------------------
 def test_diverging_observer_switches_the_controller_to_the_documented_fallback(
-    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
-) -> None:
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None], figure: Any) -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
     h, config, sets, states, estimates = _golden_controller(tmp_path, ros_context)
@@ -759,7 +761,8 @@ def test_diverging_observer_switches_the_controller_to_the_documented_fallback(
     assert u == pytest.approx(expected, rel=1e-12)
     _spin_until(h.ex, lambda: any(d.level == DiagnosticStatus.ERROR and "observer diverging" in d.message
                                   for d in diags))
-    print(f"observer health: divergence detected at sample 20, fallback FLC commanded u = {u:.6g}")
+    figure("observer_health", u,
+           f"observer health: divergence detected at sample 20, fallback FLC commanded u = {u:.6g}")
     h.close()
 
 
@@ -824,3 +827,123 @@ def test_a_signal_to_sccdc_run_stops_every_node_by_pid_and_keeps_the_bag(sig: st
     assert json.loads((bag / "run.json").read_text())["controller"] == "sccdc"
     print(f"{sig} to sccdc run: rc {proc.returncode}, {len(nodes)} node PIDs gone, "
           f"bag kept with {info['messages']} messages")
+
+
+# ------------------------------------------------------------------------------------
+# untrusted sources and stops during a whole run
+# ------------------------------------------------------------------------------------
+class _Intruder:
+    """A node in this process that joins a running stack: forges commands or publishes a stop."""
+
+    def __init__(self) -> None:
+        from std_msgs.msg import String
+
+        from sccdc_controller.nodes.common import STOP_QOS, make_executor
+
+        rclpy.init()
+        self.node = rclpy.create_node("intruder")
+        self.ex = make_executor("single")
+        self.ex.add_node(self.node)
+        self.last_u = 0.0
+        self.forged = 0
+        self.cmd_pub: Any = None  # created to forge: a publisher is itself what the gates count
+        self.stop_pub = self.node.create_publisher(String, "supervisor/stop", STOP_QOS)
+        self.String = String
+        self.forging = False
+        self.node.create_subscription(ControlCommand, "controller/command", self.on_cmd, STACK_QOS)
+        self.node.create_subscription(PlantState, "plant/state", self.on_state, STACK_QOS)
+
+    def on_cmd(self, msg: ControlCommand) -> None:
+        if msg.seq != 10**9:
+            self.last_u = msg.u
+
+    def on_state(self, msg: PlantState) -> None:
+        if self.forging:
+            # the attack of the issue: answer each state, first, with the previous command
+            self.cmd_pub.publish(ControlCommand(seq=msg.seq, state_seq=msg.seq, u=self.last_u))
+            self.forged += 1
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.01)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _run_with(tmp_path: Path, extra: list[str], act: Callable[[_Intruder], None]) -> tuple[int, str, Path]:
+    import os
+
+    intruder = _Intruder()
+    proc = subprocess.Popen([sys.executable, "-m", "sccdc_controller.cli", "run", str(EXAMPLES / "example1.yaml"),
+                             "--out", str(tmp_path / "out"), *extra], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    try:
+        intruder.spin(0.1)
+        end = time.monotonic() + 60
+        while not intruder.last_u and time.monotonic() < end:  # the loop runs: commands flow
+            intruder.spin(0.05)
+        act(intruder)
+        while proc.poll() is None and time.monotonic() < end + 60:
+            intruder.spin(0.05)
+        out = proc.communicate(timeout=60)[0]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        intruder.close()
+    return proc.returncode, out, tmp_path / "out" / "bag"
+
+
+def test_forged_commands_are_never_applied_and_the_run_exits_non_zero_saying_why(tmp_path: Path, figure: Any) -> None:
+    def forge(intruder: _Intruder) -> None:
+        intruder.cmd_pub = intruder.node.create_publisher(ControlCommand, "controller/command", STACK_QOS)
+        intruder.forging = True
+
+    code, out, bag = _run_with(tmp_path, ["--duration", "0.4", "--composed"], forge)
+    assert code == 1, out[-3000:]
+    assert "untrusted source" in out and "/controller/command" in out, out[-3000:]
+    rec = json.loads((bag / "recording.json").read_text())
+    assert any(s["topic"] == "/controller/command" and s["publishers"] == 2 for s in rec["untrusted_sources"])
+    states = {m.seq: m for m in _recorded(bag, "/plant/state")}
+    forged_from = min(int(s["first_t_s"] / 1e-4) for s in rec["untrusted_sources"]) + 1
+    applied = {states[k].u_applied for k in states if k > forged_from + 2}
+    # safe mode hold (Example 1's): one value, the last trusted command, whatever was forged
+    assert len(applied) == 1, sorted(applied)[:5]
+    figure("forged_commands", len(states), f"forged command source: {len(states) - forged_from} samples after it "
+                                           f"joined, all with the held safe command {applied.pop():.6g}; run exit 1")
+
+
+def test_a_stop_from_no_supervisor_is_not_honoured_but_reported_and_the_run_exits_non_zero(
+        tmp_path: Path, figure: Any) -> None:
+    def stop(intruder: _Intruder) -> None:
+        intruder.stop_pub.publish(intruder.String(data="halt by an intruder"))
+
+    code, out, bag = _run_with(tmp_path, ["--duration", "0.3", "--composed"], stop)
+    assert code == 1, out[-3000:]
+    assert "halt by an intruder" in out and "ignored: no supervisor is configured" in out, out[-3000:]
+    rec = json.loads((bag / "recording.json").read_text())
+    assert rec["stops"] and rec["stops"][0]["verdict"].startswith("ignored") and rec["stopped"] is None
+    assert rec["topics"]["/plant/state"]["recorded"] == 3001  # the run was not cut short
+    figure("stop_foreign", 1, "a stop from no supervisor: reported at ERROR, not honoured, the run complete, exit 1")
+
+
+def test_a_supervisor_trip_ends_the_run_at_once_with_exit_1_and_writes_every_result(tmp_path: Path, figure: Any) -> None:
+    start = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "sccdc_controller.cli", "run", str(EXAMPLES / "example1.yaml"),
+                           "--controller", "rfc", "--supervisor", "--duration", "1", "--out", str(tmp_path / "out"),
+                           "--quiet"], capture_output=True, text=True, timeout=120, check=False)
+    wall = time.monotonic() - start
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 1, text[-3000:]
+    assert "supervisor stop: |x2|" in text and "no progress" not in text
+    out = tmp_path / "out"
+    for name in ("metrics.json", "states.png", "input.png", "bag/run.json", "bag/recording.json"):
+        assert (out / name).exists(), name
+    assert json.loads((out / "bag" / "run.json").read_text())["ended"] == "stopped"
+    report = subprocess.run([sys.executable, "-m", "sccdc_controller.cli", "report", str(out / "bag"), "--out",
+                             str(tmp_path / "report")], capture_output=True, text=True, timeout=120, check=False)
+    assert report.returncode == 1 and "Traceback" not in report.stderr, report.stderr[-2000:]
+    figure("stop_supervisor_trip", wall, f"supervisor trip: the run ended in {wall:.1f} s (start-up included) with "
+                                         "exit 1, bag, run.json, metrics and plots written; report reads the bag")

@@ -23,6 +23,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -92,7 +93,8 @@ def _start(h: Hosts, loop: runner.ProcessGroup, sets: list[str], extra: dict[str
                                     *runner.ros_args(config, sets, extra)]), h.env(0))
 
 
-def test_lockstep_across_two_hosts_reproduces_the_offline_simulation(hosts: Hosts, tmp_path: Path) -> None:
+def test_lockstep_across_two_hosts_reproduces_the_offline_simulation(hosts: Hosts, tmp_path: Path,
+                                                                  figure: Any) -> None:
     duration, dt = 0.05, 1e-4
     steps = round(duration / dt)
     sets = [f"duration_s={duration}"]
@@ -115,8 +117,9 @@ def test_lockstep_across_two_hosts_reproduces_the_offline_simulation(hosts: Host
     diff = float(np.max(np.abs(rec.x - offline.x[: len(rec.x)])))
     assert len(rec.x) == steps + 1
     assert diff <= 1e-9
-    print(f"two hosts, lockstep: {steps} periods across {hosts.addr[0]} <-> {hosts.addr[1]} in {wall:.1f} s "
-          f"(start-up included), max |x_ros - x_offline| = {diff:.3g}")
+    figure("two_hosts_lockstep", diff,
+           f"two hosts, lockstep: {steps} periods across {hosts.addr[0]} <-> {hosts.addr[1]} in {wall:.1f} s "
+           f"(start-up included), max |x_ros - x_offline| = {diff:.3g}")
 
 
 def _log_time(loop: runner.ProcessGroup, pattern: str, after: float) -> float | None:
@@ -128,7 +131,7 @@ def _log_time(loop: runner.ProcessGroup, pattern: str, after: float) -> float | 
     return None
 
 
-def test_cut_link_between_hosts_puts_the_controller_in_safe_mode_and_it_recovers(hosts: Hosts) -> None:
+def test_cut_link_between_hosts_puts_the_controller_in_safe_mode_and_it_recovers(hosts: Hosts, figure: Any) -> None:
     dt = 5e-3
     sets = ["timing.mode=realtime", f"dt_s={dt}", "duration_s=600.0", "watchdog.deadline_periods=5.0",
             "watchdog.max_age_periods=3.0", "plant.x0=[0.0,1.5708,0.0]"]
@@ -156,5 +159,6 @@ def test_cut_link_between_hosts_puts_the_controller_in_safe_mode_and_it_recovers
     ctl = "\n".join(line for line in loop.log if line.startswith("[controller] ["))
     assert back is not None, f"no recovery after the link came back:\n{ctl[-3000:]}"
     reason = next(line for line in loop.log if "safe mode (" in line and "[controller]" in line).split("): ", 1)[-1]
-    print(f"two hosts, link cut for 1 s: safe mode {1e3 * (tripped - cut):.0f} ms after the cut ({reason}); "
-          f"the law acts again {1e3 * (back - restored):.0f} ms after the link came back")
+    figure("two_hosts_cut", 1e3 * (tripped - cut),
+           f"two hosts, link cut for 1 s: safe mode {1e3 * (tripped - cut):.0f} ms after the cut ({reason}); "
+           f"the law acts again {1e3 * (back - restored):.0f} ms after the link came back")

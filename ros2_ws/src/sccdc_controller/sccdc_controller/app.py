@@ -233,14 +233,14 @@ class Progress:
             self.open = False
 
 
-def derivation_progress(stream: TextIO | None = None) -> Callable[[int, int, float], None]:
-    """A :data:`~.core.laws.DeriveProgress` that speaks once a derivation has taken 2 s."""
+def derivation_progress(stream: TextIO | None = None) -> Callable[[str, float], None]:
+    """A :data:`~.core.laws.DeriveProgress` that speaks once building the law has taken 2 s."""
     out = stream or sys.stderr
+    start = time.monotonic()
 
-    def show(i: int, n: int, seconds: float) -> None:
-        if seconds >= 2.0:
-            nxt = "u" if i + 1 == n else f"alpha_{i + 1}"
-            print(f"  deriving the law: step {i} of {n} done after {seconds:.1f} s"
-                  + (f"; {nxt} next" if i < n else ""), file=out, flush=True)
+    def show(what: str, _stage_s: float) -> None:
+        elapsed = time.monotonic() - start
+        if elapsed >= 2.0:
+            print(f"  building the law: {what} ({elapsed:.1f} s so far)", file=out, flush=True)
 
     return show

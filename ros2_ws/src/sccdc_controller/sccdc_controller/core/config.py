@@ -47,9 +47,10 @@ Kind = Literal["double", "integer", "string", "bool", "double_array", "string_ar
 LAWS: tuple[LawName, ...] = get_args(LawName)
 ESO_KINDS: tuple[EsoKind, ...] = get_args(EsoKind)
 
-#: the largest plant order the derivation handles within budget on the project's machine
-#: (2 cores, 24 GiB): n = 7 derives in about 8 s and 0.4 GiB; n = 8 took 59 s and 3.7 GiB,
-#: the DAG growing 4-5x per order (bench/perf.py, section 2, measures it)
+#: the largest plant order whose law is built (derived and compiled) within 60 s and 2 GiB
+#: on the project's 2-core machine: the chain of order 7 takes 4.9 s and 0.57 GiB, order 8
+#: 47.6 s and 3.8 GiB (1.2 million DAG nodes: the DAG grows 5-8x per order); bench/perf.py,
+#: section 2, measures it
 MAX_ORDER = 7
 
 #: YAML budgets (see the module docstring)
@@ -337,8 +338,9 @@ def load_yaml(text: str, where: str) -> Any:
     """Parse YAML text safely within the budgets of this module (see its docstring)."""
     if len(text) > MAX_CONFIG_BYTES:
         raise ConfigError(f"{where}: {len(text)} characters of YAML; the limit is {MAX_CONFIG_BYTES}")
-    loader = _Loader(text)
+    loader: _Loader | None = None
     try:
+        loader = _Loader(text)  # the reader already refuses unprintable characters here
         node = loader.get_single_node()
         if node is None:
             return None
@@ -349,7 +351,8 @@ def load_yaml(text: str, where: str) -> Any:
     except RecursionError:
         raise ConfigError(f"{where}: YAML nested too deeply to parse") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def read_text_file(path: str | Path, what: str, limit: int = MAX_CONFIG_BYTES) -> str:

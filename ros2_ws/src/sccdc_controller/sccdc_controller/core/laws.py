@@ -49,8 +49,8 @@ from .model import PlantModel
 
 _DERIVATION_VERSION = 4
 
-#: ``(i, n, seconds so far)`` after each backstepping step of a derivation
-DeriveProgress = Callable[[int, int, float], None]
+#: ``(what was just done, seconds since the start)``, after each stage of building a law
+DeriveProgress = Callable[[str, float], None]
 
 #: the terms of ``u`` (the last backstepping step) that ``sccdc check`` breaks ``u(0)`` into
 #: (in the order the law sums them, which fixes its rounding)
@@ -252,7 +252,7 @@ def derive(plant: PlantModel, bank: EsoBank, law: LawName, progress: DeriveProgr
                     parts.append(g.mul(dq, qdot[name]))
             alpha_dot_c = g.sum(parts)
         if progress is not None:
-            progress(i, n, time.perf_counter() - start)
+            progress(f"step {i} of {n} derived ({g.count([alpha])} nodes)", time.perf_counter() - start)
     u = alphas[-1]
     terms = tuple(step_terms)
     outputs = (u, *z, *alphas[:-1], g.diff(u, x[-1]))
@@ -347,14 +347,19 @@ def _barriers(cfg: Config, blf: bool) -> tuple[tuple[float, ...] | None, tuple[f
 class BacksteppingLaw:
     """A derived law bound to parameter values: ``compute(t, x, q) -> (u, z.., alpha.., du/dxn)``."""
 
-    def __init__(self, cfg: Config, derivation: Derivation) -> None:
+    def __init__(self, cfg: Config, derivation: Derivation, progress: DeriveProgress | None = None) -> None:
         spec = LAW_SPECS[derivation.law]
         self.name: LawName = derivation.law
         self.n = derivation.n
         self.derivation = derivation
         self.layout = Layout(derivation.n, derivation.n - 1, True)
         self.uses_disturbance_estimate = spec.disturbance
+        start = time.perf_counter()
+        if progress is not None:
+            progress(f"compiling the law ({derivation.node_count()} nodes, {cfg.controller.backend} backend)", 0.0)
         self.fn = derivation.compile(cfg.controller.backend)
+        if progress is not None:
+            progress("law compiled", time.perf_counter() - start)
         self._blf = spec.blf
         self.params = self.param_vector(cfg)
         self.barriers, self.blf_weights = _barriers(cfg, spec.blf)
@@ -466,4 +471,4 @@ def make_controller(cfg: Config, plant: PlantModel, bank: EsoBank, law: LawName,
             return float(fn((t_s,), consts)[0])
 
         return PiLaw(cfg, x1d)
-    return BacksteppingLaw(cfg, derive_cached(cfg, plant, bank, law, use_cache, progress))
+    return BacksteppingLaw(cfg, derive_cached(cfg, plant, bank, law, use_cache, progress), progress)

@@ -371,6 +371,28 @@ def params_files(argv: Sequence[str]) -> list[str]:
     return out
 
 
+def precheck(argv: Sequence[str], name: str) -> int:
+    """Read every ``--params-file`` with our strict reader before rcl does; 0, or exit code 2."""
+    for path in params_files(argv):
+        try:
+            cfgmod.read_params_file(path)  # our strict reader first (see the module docstring)
+        except ConfigError as exc:
+            print(f"{name}: config error: {exc}", file=sys.stderr, flush=True)
+            return EXIT_INPUT
+    return 0
+
+
+def init(argv: Sequence[str], name: str) -> int:
+    """``rclpy.init`` without rclpy's signal handlers; 0, or exit code 2 for invalid ROS arguments."""
+    try:
+        rclpy.init(args=list(argv), signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rcl's argument errors surface as RCLError (a RuntimeError)
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"{name}: invalid ROS arguments: {first[:500]}", file=sys.stderr, flush=True)
+        return EXIT_INPUT
+    return 0
+
+
 def spin_nodes(
     makes: Sequence[Callable[[], StackNode]],
     args: Sequence[str] | None = None,
@@ -385,24 +407,19 @@ def spin_nodes(
     configuration, 3 (with the traceback saved) for an internal error, 128+N after signal N.
     """
     argv = list(sys.argv if args is None else args)
-    for path in params_files(argv):
-        try:
-            cfgmod.read_params_file(path)  # our strict reader first (see the module docstring)
-        except ConfigError as exc:
-            print(f"config error: {exc}", file=sys.stderr, flush=True)
-            return EXIT_INPUT
+    name = os.path.basename(argv[0]) if argv else "node"
+    code = precheck(argv, name) or init(argv, name)
+    if code:
+        return code
     # Our own signal handlers instead of rclpy's: rclpy's shuts the context down at once,
     # so what close() logs could not reach /rosout ("publisher's context is invalid").
     # Ours only ask the loop to stop; it ends between callbacks, as rclpy's does.
     stop: list[int] = []
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda sig, _frame: stop.append(sig))
     nodes: list[StackNode] = []
-    code = 0
     done = finished or (lambda _: False)
     executor: Any = None
-    name = os.path.basename(argv[0]) if argv else "node"
     try:
         executor = make_executor(executor_kind)
         for make in makes:

@@ -14,15 +14,23 @@ from collections.abc import Callable, Sequence
 
 from rclpy.utilities import remove_ros_args
 
-from .common import EXECUTORS, StackNode, spin_nodes
+from .common import EXECUTORS, StackNode, precheck, spin_nodes
 
 
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
+    code = precheck(argv, "composed")
+    if code:
+        return code
     parser = argparse.ArgumentParser(prog="composed")
     parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("SCCDC_EXECUTOR", "events"))
     parser.add_argument("--supervisor", action="store_true", help="also run the safety supervisor")
-    opts = parser.parse_args(remove_ros_args(argv)[1:])
+    try:
+        own = remove_ros_args(argv)[1:]
+    except Exception as exc:  # rcl's argument errors (RCLError)
+        print(f"composed: invalid ROS arguments: {str(exc).splitlines()[0][:500]}", file=sys.stderr, flush=True)
+        return 2
+    opts = parser.parse_args(own)
     from plant_sim.plant_node import PlantSimNode
 
     from .controller_node import ControllerNode
