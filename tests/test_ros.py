@@ -929,7 +929,8 @@ def test_a_stop_from_no_supervisor_is_not_honoured_but_reported_and_the_run_exit
     figure("stop_foreign", 1, "a stop from no supervisor: reported at ERROR, not honoured, the run complete, exit 1")
 
 
-def test_a_supervisor_trip_ends_the_run_at_once_with_exit_1_and_writes_every_result(tmp_path: Path, figure: Any) -> None:
+def test_a_supervisor_trip_ends_the_run_at_once_with_exit_1_and_writes_every_result(
+        tmp_path: Path, figure: Any) -> None:
     start = time.monotonic()
     proc = subprocess.run([sys.executable, "-m", "sccdc_controller.cli", "run", str(EXAMPLES / "example1.yaml"),
                            "--controller", "rfc", "--supervisor", "--duration", "1", "--out", str(tmp_path / "out"),

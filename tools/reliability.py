@@ -160,8 +160,8 @@ def main() -> int:
         lines += [f"  - {f['text']}" for f in figures] or ["  - (none recorded)"]
         lines.append("")
     lines += ["## Isolation", "",
-              "- The stack runs with `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` and, unless a `ROS_DOMAIN_ID` is chosen, "
-              "a domain of its own per `sccdc run`.",
+              "- The stack runs with `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` and, unless a `ROS_DOMAIN_ID` is "
+              "chosen, a domain of its own per `sccdc run`.",
               "- SROS2 is not available in these wheels: with `ROS_SECURITY_ENABLE=true`, `sccdc run` refuses to "
               "start (exit 2) with a clear message "
               "(`test_recorder_refuses_to_overwrite_and_security_request_is_refused`).",
