@@ -25,7 +25,8 @@ os.environ["ROS_DOMAIN_ID"] = str(_domain(0))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_SECURITY_ENABLE", None)
 os.environ.pop("SCCDC_DOMAIN_PER_RUN", None)
-sys.path.insert(0, str(ROOT / "ros2_ws" / "src" / "sccdc_controller"))
+# the package under test: the working tree's, or a copy ($SCCDC_SOURCE, tools/mutations.py)
+sys.path.insert(0, os.environ.get("SCCDC_SOURCE", str(ROOT / "ros2_ws" / "src" / "sccdc_controller")))
 
 _domains = iter(range(1, 10**6))
 

@@ -1,4 +1,4 @@
-"""Fault injection on a running real-time loop: the watchdog's response (issue 5, test 4).
+"""Fault injection on a running real-time loop: the watchdog's response.
 
 Example 2 runs in real time (plant, ESO and controller as three processes). Faults:
 

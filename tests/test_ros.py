@@ -432,7 +432,7 @@ def test_deserialized_state_round_trips_through_rclpy() -> None:
 
 
 # ------------------------------------------------------------------------------------
-# hostile input (issue 5, test 1)
+# hostile input
 # ------------------------------------------------------------------------------------
 def _hostile_classes(good: list[float]) -> dict[str, Callable[[int, int], tuple[int, int, list[float]]]]:
     """``class -> f(i, last_seq) -> (seq, stamp offset ns, values)``, one defect each."""
@@ -494,7 +494,7 @@ def test_hostile_messages_are_rejected_counted_and_never_reach_the_command(
 
 
 # ------------------------------------------------------------------------------------
-# parameter abuse (issue 5, test 2) and corrupt bags (issue 5, test 3)
+# parameter abuse and corrupt bags
 # ------------------------------------------------------------------------------------
 def _abuse_values(decl: cfgmod.Param, current: Any) -> list[tuple[str, Any]]:
     """``(label, value)`` attempts that must all be refused for this declaration."""
@@ -647,7 +647,7 @@ def test_forged_publisher_on_the_state_topic_is_detected_and_not_acted_on(
 
 
 # ------------------------------------------------------------------------------------
-# safety supervisor (issue 5, test 5)
+# safety supervisor
 # ------------------------------------------------------------------------------------
 def test_supervisor_trips_within_one_period_of_a_breach_and_stops_the_plant(tmp_path: Path, figure: Any) -> None:
     # RFC on Example 1 has no model or disturbance compensation: x2 leaves |x2| <= 40
@@ -677,7 +677,7 @@ def test_supervisor_does_not_trip_in_a_nominal_run(tmp_path: Path, figure: Any) 
 
 
 # ------------------------------------------------------------------------------------
-# recorder killed (issue 5, test 6)
+# recorder killed
 # ------------------------------------------------------------------------------------
 @pytest.mark.parametrize("kill_after_s", [1.2, 1.9])
 def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_readable(
@@ -739,7 +739,7 @@ def test_real_time_mode_paces_the_plant_by_the_wall_clock(tmp_path: Path) -> Non
 
 
 # ------------------------------------------------------------------------------------
-# observer health (issue 5)
+# observer health
 # ------------------------------------------------------------------------------------
 def test_diverging_observer_switches_the_controller_to_the_documented_fallback(
     tmp_path: Path, ros_context: Callable[[Path, list[str]], None], figure: Any) -> None:

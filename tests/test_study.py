@@ -17,24 +17,32 @@ from sccdc_controller.sweep import draw, sweep
 from conftest import EXAMPLES, ROOT
 
 
-def test_compare_metrics_match_the_individual_simulate_runs(tmp_path: Path) -> None:
+def test_compare_summary_holds_the_figures_of_each_runs_own_series(tmp_path: Path) -> None:
+    """The summary against numbers computed here from each run's saved series (not its metrics code)."""
     config = str(EXAMPLES / "example2.yaml")
     sets = ["duration_s=0.6"]
-    compare(config, ["sccdc", "fnrcdc", "pi"], sets, tmp_path)
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    compare(config, ["sccdc", "fnrcdc", "pi"], sets, tmp_path / "cmp")
+    summary = json.loads((tmp_path / "cmp" / "summary.json").read_text())
+    k_c = np.array([1.0, 10.0, 10.0])
     for row in summary["controllers"]:
-        out = tmp_path / f"{row['controller']}.json"
+        out = tmp_path / row["controller"]
         assert cli.main(["simulate", config, "--controller", row["controller"], "--set", sets[0],
-                         "--json", str(out)]) == 0
-        m = json.loads(out.read_text())
-        assert row["tracking"]["max_abs_steady"] == m["tracking_error"]["max_abs_steady"]
-        assert row["tracking"]["rms_steady"] == m["tracking_error"]["rms_steady"]
-        assert row["u_max_abs"] == m["u_max_abs"]
-        for s_row, s_m in zip(row["states"], m["states"], strict=True):
-            assert s_row["violations"] == s_m["violations"]
-            assert s_row["max_ratio"] == pytest.approx(s_m["max_abs"] / s_m["bound"], rel=1e-15)
-    # the paper's Figs. 8-15 for Example 2: tracking, 3 states, 2 observed disturbances, z, states
-    figs = sorted(p.name for p in tmp_path.glob("fig*.png"))
+                         "--out", str(out)]) == 0
+        s = np.load(out / "series.npz")
+        assert int(s["stride"]) == 1  # every sample kept: the numbers below are exact
+        e = s["x"][:, 0] - s["x1d"]
+        steady = s["t"] >= 0.3 - 1e-12
+        tr = row["tracking"]
+        assert tr["max_abs_steady"] == pytest.approx(float(np.max(np.abs(e[steady]))), rel=1e-14)
+        assert tr["rms_steady"] == pytest.approx(float(np.sqrt(np.mean(e[steady] ** 2))), rel=1e-12)
+        assert tr["max_abs"] == pytest.approx(float(np.max(np.abs(e))), rel=1e-14)
+        assert row["u_max_abs"] == pytest.approx(float(np.max(np.abs(s["u"]))), rel=1e-14)
+        ratio = np.abs(s["x"]) / k_c
+        for i, st in enumerate(row["states"]):
+            assert st["violations"] == int(np.count_nonzero(ratio[:, i] > 1.0))
+            assert st["max_ratio"] == pytest.approx(float(np.max(ratio[:, i])), rel=1e-14)
+    # the paper's Figs. 8-15 for Example 2 (tracking, 3 states, 2 observed disturbances, z, states) and u
+    figs = sorted(p.name for p in (tmp_path / "cmp").glob("fig*.png"))
     assert [f[:5] for f in figs] == [f"fig{k:02d}" for k in range(8, 17)]
 
 

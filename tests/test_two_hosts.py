@@ -1,4 +1,4 @@
-"""Two hosts: the plant in one network namespace, ESO and controller in another (issue 5, test 7).
+"""Two hosts: the plant in one network namespace, ESO and controller in another.
 
 The test builds its own network: two namespaces joined by a veth pair (10.231.k.1/24 and
 .2/24), loopback up, a multicast route on the veth so that the default SUBNET discovery of

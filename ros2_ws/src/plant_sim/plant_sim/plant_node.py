@@ -14,7 +14,7 @@ command held and publishes every sample, as a sampled real plant would. The bag'
 base is then the system clock: every stamp is wall time, and no ``clock`` is published.
 
 Commands are trusted only while ``controller/command`` has exactly the expected number of
-publishers (``gate.expected_publishers``); meanwhile the plant applies the safe command of
+publishers (``sources.expected_publishers``); meanwhile the plant applies the safe command of
 ``watchdog.safe_mode`` (hold the last trusted command, or zero) and reports ERROR. A stop
 on ``supervisor/stop`` is honoured only with ``supervisor.enabled`` and from exactly one
 publisher; any other stop is reported at ERROR and ignored.
@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import time
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -44,7 +45,7 @@ class PlantSimNode(common.StackNode):
         self.plant = sampled_plant(cfg, build_plant_runtime(cfg))
         self.dt_s = cfg.dt_s
         self.last_k = cfg.steps
-        self.cmd_gate = InputGate("controller/command", {"u": (1,)}, cfg.gate.max_abs)
+        self.cmd_gate = InputGate("controller/command", {"u": (1,)}, cfg.input_gate.max_abs)
         self.started = False
         self.done = False
         self.last_progress_wall = time.monotonic()
@@ -58,9 +59,9 @@ class PlantSimNode(common.StackNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.STACK_QOS)
         # state: ESO and controller (and the supervisor); clock and diagnostics: the recorder
         watchers = 2 + (1 if cfg.supervisor.enabled and not self.realtime else 0)
-        expected = [(self.state_pub, watchers, 1), (self.diag_pub, 0, 1)]
+        expected = [common.Readers(self.state_pub, watchers), common.Readers(self.diag_pub, 0)]
         if not self.realtime:
-            expected.append((self.clock_pub, 0, 1))
+            expected.append(common.Readers(self.clock_pub, 0))
         self.match = common.MatchGate(self, cfg, expected)
         callback = self.on_command_rt if self.realtime else self.on_command
         self.cmd_sub = self.create_subscription(ControlCommand, topics.COMMAND, callback, common.STACK_QOS)
@@ -111,15 +112,15 @@ class PlantSimNode(common.StackNode):
             self.publish_diagnostics(st)
         return msg
 
-    def publish_diagnostics(self, st: object) -> None:
+    def publish_diagnostics(self, st: Time) -> None:
         level, text = common.gate_level(self.cmd_gate)
         if self.sources.reason:
             level, text = DiagnosticStatus.ERROR, self.sources.reason + "; applying the safe command"
-        values = {**common.gate_values(command=self.cmd_gate), "sample": self.plant.k,
+        values: dict[str, float] = {**common.gate_values(command=self.cmd_gate), "sample": self.plant.k,
                   "untrusted_commands": self.untrusted_commands, "stops": len(self.stops)}
         if self.realtime:
             values.update(self.realtime_stats())
-        self.diag_pub.publish(common.diagnostic("plant_sim", level, text, values, st))  # type: ignore[arg-type]
+        self.diag_pub.publish(common.diagnostic("plant_sim", level, text, values, st))
 
     def safe_u(self) -> float:
         return 0.0 if self.safe_zero else self.last_trusted_u

@@ -276,7 +276,7 @@ def comparison_figures(curves: Sequence[Curve], cfg: Config, out: Path, title: s
                         1e-2, f"{title}: disturbance of channel {ch}, its ESO estimate and the error",
                         f"d{ch}_estimate", draw_dist)
 
-    sc = next((c for c in ran if c.law == "sccdc"), None)
+    sc = next((c for c in ran if c.barriers), None)  # the barrier law (SCCDC)
     if sc is not None:
         r = sc.res
         fig, axes = plt.subplots(n, 1, figsize=(8, 2.3 * n), sharex=True, squeeze=False)
@@ -287,7 +287,7 @@ def comparison_figures(curves: Sequence[Curve], cfg: Config, out: Path, title: s
                 barrier_lines(ax, sc.barriers[i], i)
             finish_panel(ax, f"z{i + 1}{_unit(cfg, i)}")
         axes[-1, 0].set_xlabel("t [s]")
-        fig.suptitle(f"{title}: z_i of SCCDC and their barriers")
+        fig.suptitle(f"{title}: z_i of {sc.law.upper()} and their barriers")
         save(fig, "z_barriers")
 
     fig, axes = plt.subplots(n, 1, figsize=(8, 2.3 * n), sharex=True, squeeze=False)

@@ -58,6 +58,7 @@ def replay(path: str | Path, topics: Sequence[str] | None, rate: float) -> int:
     chosen = select(path, topics)
     classes = message_classes()
     import rclpy
+    from rclpy.utilities import try_shutdown
 
     from .nodes.common import STACK_QOS
 
@@ -87,5 +88,5 @@ def replay(path: str | Path, topics: Sequence[str] | None, rate: float) -> int:
             count += 1
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
     return count

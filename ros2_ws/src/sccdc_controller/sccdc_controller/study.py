@@ -61,6 +61,7 @@ def summary_row(o: Outcome) -> dict[str, Any]:
         "u_saturated_s": m["u_saturated_s"],
         "barrier_crossed": m["barrier_crossed"],
         "diverged": m["diverged"],
+        "stopped": m["stopped"],
     }
 
 
@@ -151,7 +152,9 @@ def summary_markdown(doc: dict[str, Any]) -> str:
         ratios = ", ".join(_g(s["max_ratio"]) for s in r["states"])
         viol = ", ".join(str(s["violations"]) for s in r["states"])
         near = ", ".join(f"{s['near_bound_s']:.3g}" for s in r["states"])
-        if r["diverged"] is not None:
+        if r.get("stopped"):
+            outcome = str(r["stopped"])[:200]
+        elif r["diverged"] is not None:
             outcome = f"diverged at t = {r['diverged']['t']:.4g} s"
         elif r["barrier_crossed"] is not None:
             outcome = f"z{r['barrier_crossed']['i']} crossed its barrier at t = {r['barrier_crossed']['t']:.4g} s"
@@ -194,6 +197,9 @@ def report(bag: str | Path, out: Path) -> dict[str, Any]:
     loop = build_loop(cfg, meta["controller"])
     res = analysis.result_from_bag(loop, bag, 0.0, run=meta)
     out.mkdir(parents=True, exist_ok=True)
+    rec = analysis.recording_summary(bag) or {}
+    if meta.get("ended") == "stopped" or rec.get("stopped"):
+        res.stopped = f"stopped by the supervisor: {rec.get('stopped') or 'see recording.json'}"
     m = res.document(str(meta.get("config", "")), True)
     o = Outcome(meta["controller"], loop, res, m, None)
     command = shlex.join(["bin/sccdc", "report", shown(Path(bag)), "--out", shown(out)])

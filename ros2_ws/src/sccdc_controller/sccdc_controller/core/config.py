@@ -236,9 +236,9 @@ SCHEMA: tuple[Param, ...] = (
     Param(name="watchdog.recover_z_fraction", kind="double", lo=0.0, hi=1.0, lo_open=True, default=0.5,
           description="controller: leave safe mode only where every |z_i| <= this fraction of L_i (the BLF gain "
                       "1/(L_i^2 - z_i^2) is moderate there)"),
-    Param(name="gate.max_abs", kind="double", lo=1.0, hi=1e300, default=1e9,
+    Param(name="input_gate.max_abs", kind="double", lo=1.0, hi=1e300, default=1e9,
           description="input gate: largest magnitude accepted in any incoming value"),
-    Param(name="gate.expected_publishers", kind="integer", lo=0, hi=64, default=1,
+    Param(name="sources.expected_publishers", kind="integer", lo=0, hi=64, default=1,
           description="every node acts on an input topic only while it has exactly this many publishers (a "
                       "second one is a forged source); 0 disables the check"),
     Param(name="diagnostics.period_s", kind="double", lo=1e-4, hi=1e3, default=0.1,
@@ -645,8 +645,12 @@ class WatchdogView:
 
 
 @dataclass(frozen=True)
-class GateView:
+class InputGateView:
     max_abs: float
+
+
+@dataclass(frozen=True)
+class SourcesView:
     expected_publishers: int
 
 
@@ -671,7 +675,7 @@ VIEWS: dict[str, str] = {
     "plant": "plant", "reference": "reference", "eso": "eso", "controller": "controller", "sccdc": "sccdc",
     "fnrcdc": "fnrcdc", "flc": "flc", "rfc": "rfc", "pi": "pi", "timing": "timing", "lockstep": "lockstep",
     "bag": "bag", "report": "report", "sweep": "sweep", "supervisor": "supervisor", "watchdog": "watchdog",
-    "gate": "gate", "diagnostics": "diagnostics",
+    "input_gate": "input_gate", "sources": "sources", "diagnostics": "diagnostics",
 }
 
 
@@ -699,7 +703,8 @@ class Config:
     sweep: SweepView = field(init=False, repr=False)
     supervisor: SupervisorView = field(init=False, repr=False)
     watchdog: WatchdogView = field(init=False, repr=False)
-    gate: GateView = field(init=False, repr=False)
+    input_gate: InputGateView = field(init=False, repr=False)
+    sources: SourcesView = field(init=False, repr=False)
     diagnostics: DiagnosticsView = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -720,7 +725,7 @@ class Config:
         simple = {"reference": ReferenceView, "eso": EsoView, "controller": ControllerView, "sccdc": SccdcGains,
                   "fnrcdc": FeedbackGains, "flc": FeedbackGains, "rfc": FeedbackGains, "pi": PiGains,
                   "timing": TimingView, "lockstep": LockstepView, "bag": BagView, "report": ReportView,
-                  "supervisor": SupervisorView, "gate": GateView}
+                  "supervisor": SupervisorView, "input_gate": InputGateView, "sources": SourcesView}
         for attr, cls in simple.items():
             views[attr] = _view(cast(type[Any], cls), p, VIEWS[attr])
         for attr, view in views.items():

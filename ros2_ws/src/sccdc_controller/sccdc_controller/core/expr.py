@@ -470,6 +470,11 @@ def parse(text: str, graph: Graph, names: Mapping[str, int], where: str) -> int:
         return build(tree, 0)
     except RecursionError:
         raise ConfigError(f"{where}: expression nested too deeply (at most {MAX_DEPTH} levels)") from None
+    except ConfigError as exc:
+        if str(exc).startswith(f"{where}:"):
+            raise
+        # the graph's own refusals (constant folding, non-finite constants) name no parameter
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 # ------------------------------------------------------------------------------------

@@ -41,7 +41,7 @@ from . import symbols
 from .errors import LAW_FAILURES, BarrierCrossedError, ConfigError, SimulationError
 from .expr import compile_function
 from .interval import enclose
-from .laws import LAW_SPECS, U_TERMS, BacksteppingLaw
+from .laws import LAW_SPECS, U_TERMS
 from .simulate import Loop, SimResult, simulate
 
 OMEGA_DT_WARN = 0.5
@@ -272,11 +272,10 @@ def initial_checks(loop: Loop, report: Report) -> None:
 def _condition_2(loop: Loop, report: Report) -> None:
     law = loop.law
     x0, q0 = loop.x0, loop.q0
-    if isinstance(law, BacksteppingLaw):
-        try:
-            report.breakdown = law.terms(0.0, x0, q0)
-        except LAW_FAILURES:
-            report.breakdown = None
+    try:
+        report.breakdown = law.terms(0.0, x0, q0)
+    except LAW_FAILURES:
+        report.breakdown = None
     try:
         out = law.compute(0.0, x0, q0)
     except BarrierCrossedError as exc:
@@ -322,14 +321,8 @@ def _condition_2_text(loop: Loop, report: Report, i: int, z0: float, L: float) -
 
 def _loop_gain_cause(loop: Loop, run: SimResult) -> str:
     """Which term of u makes du/dx_n (and with it the inner loop gain) large, at its worst sample."""
-    law = loop.law
-    if not isinstance(law, BacksteppingLaw) or not len(run.t):
+    if not len(run.t):
         return ""
-    d = law.derivation
-    g = d.graph
-    xn = g.var(symbols.state(d.n))
-    dterms = [g.diff(t, xn) for t in d.terms[-1]]
-    fn = compile_function(g, dterms, d.arg_groups, name="du_terms")
     mu = np.broadcast_to(np.asarray(loop.funcs.mu_vec((run.t,), tuple(run.x_meas.T), loop.constants)[-1],
                                     dtype=float), run.t.shape)
     gdt = -mu * run.du_dxn * loop.cfg.dt_s
@@ -338,14 +331,15 @@ def _loop_gain_cause(loop: Loop, run: SimResult) -> str:
         return ""
     k = int(np.flatnonzero(late)[np.nanargmax(gdt[late])])
     try:
-        vals = fn((float(run.t[k]),), tuple(run.x_meas[k]), tuple(run.q[k]), law.params)
+        parts = loop.law.du_dxn_terms(float(run.t[k]), tuple(run.x_meas[k]), tuple(run.q[k]))
     except LAW_FAILURES:
         return ""
-    parts = dict(zip(U_TERMS, vals, strict=True))
+    if parts is None:
+        return ""
     top = _dominant(parts)
     share = abs(parts[top]) / max(sum(abs(v) for v in parts.values()), 1e-300)
-    return (f"; at t = {run.t[k]:.4g} s du/dx_{d.n} is {100 * share:.0f} % its {top} term: "
-            f"{_advice(top, d.n - 1)}")
+    n = loop.plant.n
+    return f"; at t = {run.t[k]:.4g} s du/dx_{n} is {100 * share:.0f} % its {top} term: {_advice(top, n - 1)}"
 
 
 def run_checks(loop: Loop, report: Report, duration_s: float) -> None:

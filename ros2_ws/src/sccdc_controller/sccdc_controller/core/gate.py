@@ -123,7 +123,7 @@ class SourceCheck:
     These ROS 2 wheels have no SROS2, so nothing authenticates a publisher; a second
     publisher on an input topic is a forged (or stray) source, and anything computed from
     the stream could follow it. ``expected`` maps each gated input topic to its count
-    (``gate.expected_publishers``, 0 there disables the gate). :meth:`check` returns the
+    (``sources.expected_publishers``, 0 there disables the gate). :meth:`check` returns the
     reason the sources are untrusted, or None; the node acts on nothing meanwhile (the
     plant applies its safe command) and reports the reason at ERROR. Episodes are kept
     for ``recording.json`` and the exit code.

@@ -109,6 +109,14 @@ class Law(Protocol):
 
     def apply(self, update: GainUpdate) -> None: ...
 
+    def terms(self, t_s: float, x: Sequence[float], q: Sequence[float]) -> list[dict[str, float]] | None:
+        """Every ``alpha_i`` (``alpha_n = u``) broken into :data:`U_TERMS`; None for laws without them."""
+        ...
+
+    def du_dxn_terms(self, t_s: float, x: Sequence[float], q: Sequence[float]) -> dict[str, float] | None:
+        """``du/dx_n`` broken into the terms of ``u`` it comes from; None for laws without them."""
+        ...
+
 
 @dataclass(frozen=True)
 class GainUpdate:
@@ -363,6 +371,8 @@ class BacksteppingLaw:
         self._blf = spec.blf
         self.params = self.param_vector(cfg)
         self.barriers, self.blf_weights = _barriers(cfg, spec.blf)
+        self._terms_fn: Callable[..., tuple[float, ...]] | None = None
+        self._du_fn: Callable[..., tuple[float, ...]] | None = None
 
     def param_vector(self, cfg: Config) -> tuple[float, ...]:
         return tuple(src.value(cfg.params) for src in self.derivation.sources)
@@ -386,11 +396,22 @@ class BacksteppingLaw:
     def apply(self, update: GainUpdate) -> None:
         self.params, self.barriers, self.blf_weights = update.params, update.barriers, update.blf_weights
 
-    def terms(self, t_s: float, x: Sequence[float], q: Sequence[float]) -> list[dict[str, float]]:
+    def terms(self, t_s: float, x: Sequence[float], q: Sequence[float]) -> list[dict[str, float]] | None:
         """Every ``alpha_i`` (``alpha_n = u``) broken into :data:`U_TERMS` at one sample."""
-        out = self.derivation.compile_terms()((t_s,), x, q, self.params)
+        if self._terms_fn is None:
+            self._terms_fn = self.derivation.compile_terms()
+        out = self._terms_fn((t_s,), x, q, self.params)
         m = len(U_TERMS)
         return [dict(zip(U_TERMS, out[i * m:(i + 1) * m], strict=True)) for i in range(self.n)]
+
+    def du_dxn_terms(self, t_s: float, x: Sequence[float], q: Sequence[float]) -> dict[str, float] | None:
+        """``du/dx_n`` broken into the terms of ``u`` (exact derivatives of each)."""
+        if self._du_fn is None:
+            d = self.derivation
+            g = d.graph
+            xn = g.var(symbols.state(d.n))
+            self._du_fn = compile_function(g, [g.diff(t, xn) for t in d.terms[-1]], d.arg_groups, name="du_terms")
+        return dict(zip(U_TERMS, self._du_fn((t_s,), x, q, self.params), strict=True))
 
 
 class PiLaw:
@@ -427,6 +448,12 @@ class PiLaw:
 
     def apply(self, update: GainUpdate) -> None:
         self.kp, self.ki = update.params
+
+    def terms(self, t_s: float, x: Sequence[float], q: Sequence[float]) -> list[dict[str, float]] | None:
+        return None
+
+    def du_dxn_terms(self, t_s: float, x: Sequence[float], q: Sequence[float]) -> dict[str, float] | None:
+        return None
 
 
 @dataclass(frozen=True)

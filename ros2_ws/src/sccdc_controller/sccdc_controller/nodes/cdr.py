@@ -35,13 +35,13 @@ def stamp_and_seqs(data: bytes) -> tuple[int, int, int]:
     uses ``seq`` there.
     """
     _check(data)
-    sec, nsec, length = _HEADER.unpack_from(data, 4)
+    sec, nsec, length = (int(v) for v in _HEADER.unpack_from(data, 4))
     end = 16 + length  # absolute offset after frame_id
     start = 4 + ((end - 4 + 7) & ~7)  # 8-aligned relative to the payload start
     if start + 16 > len(data) or length > len(data):
         raise CdrError("truncated header or sequence numbers")
     seq, state_seq = _U64X2.unpack_from(data, start)
-    return sec * 1_000_000_000 + nsec, seq, state_seq
+    return sec * 1_000_000_000 + nsec, int(seq), int(state_seq)
 
 
 def clock_ns(data: bytes) -> int:
@@ -49,4 +49,4 @@ def clock_ns(data: bytes) -> int:
     if len(data) < 12 or data[1] != 1:
         raise CdrError("not a little-endian CDR Clock")
     sec, nsec = _CLOCK.unpack_from(data, 4)
-    return sec * 1_000_000_000 + nsec
+    return int(sec) * 1_000_000_000 + int(nsec)

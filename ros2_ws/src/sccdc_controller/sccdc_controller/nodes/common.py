@@ -20,7 +20,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple, cast
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -35,6 +35,7 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
+from rclpy.utilities import ok, try_shutdown
 
 from ..app import internal_error
 from ..core import config as cfgmod
@@ -147,7 +148,7 @@ def declare_config(node: Node) -> cfgmod.Config:
             else:
                 default = list(decl.default) if isinstance(decl.default, (list, tuple)) else decl.default
                 if decl.kind == "double":
-                    default = float(default)
+                    default = float(decl.default)
                 node.declare_parameter(name, default, desc)
         except ParameterException as exc:
             value = given.get(name, decl.default)
@@ -159,8 +160,11 @@ def declare_config(node: Node) -> cfgmod.Config:
 
 def current_values(node: Node) -> dict[str, Any]:
     """The node's declared schema parameters that are set, as a raw dict (for validation)."""
-    return {name: _plain(param.value) for name, param in node.get_parameters_by_prefix("").items()
-            if _in_schema_space(name) and param.type_ != Parameter.Type.NOT_SET}
+    # get_parameters raises on a declared but unset parameter; by prefix, rclpy returns the
+    # Parameter objects (its annotation says values)
+    params = cast(dict[str, Parameter], node.get_parameters_by_prefix(""))
+    return {name: _plain(p.value) for name, p in params.items()
+            if _in_schema_space(name) and p.type_ != Parameter.Type.NOT_SET}
 
 
 def stamp_ns(msg: Any) -> int:
@@ -209,11 +213,19 @@ def gate_level(*gates: InputGate) -> tuple[bytes, str]:
 def state_gate(cfg: cfgmod.Config) -> InputGate:
     """The input gate of plant/state (x, the true x and Delta when simulated, the applied u)."""
     n = cfg.n
-    return InputGate("plant/state", {"x": (n,), "x_true": (n, 0), "delta": (n, 0), "u": (1,)}, cfg.gate.max_abs)
+    return InputGate("plant/state", {"x": (n,), "x_true": (n, 0), "delta": (n, 0), "u": (1,)}, cfg.input_gate.max_abs)
 
 
 def state_fields(msg: Any) -> dict[str, tuple[float, ...]]:
     return {"x": tuple(msg.x), "x_true": tuple(msg.x_true), "delta": tuple(msg.delta), "u": (msg.u_applied,)}
+
+
+class Readers(NamedTuple):
+    """Who must be matched to a publisher before the loop starts."""
+
+    publisher: Publisher
+    subscribers: int  # stack nodes that subscribe to it
+    recorder: int = 1  # and the recorder's subscription, when one records (lockstep.recorder)
 
 
 class MatchGate:
@@ -221,13 +233,13 @@ class MatchGate:
 
     A sample published before a subscriber is matched is lost to it; in lockstep the plant
     re-sends its sample until answered, so a node that is not ready yet simply drops the
-    sample. ``expected`` is ``(publisher, subscribers, more with the recorder)``.
+    sample.
     """
 
-    def __init__(self, node: Node, cfg: cfgmod.Config, expected: Sequence[tuple[Publisher, int, int]]) -> None:
+    def __init__(self, node: Node, cfg: cfgmod.Config, expected: Sequence[Readers]) -> None:
         rec = 1 if cfg.lockstep.recorder else 0
         self.enabled = cfg.lockstep.wait  # in real time too: a sample published early is lost
-        self.expected = [(pub, base + rec * per_rec) for pub, base, per_rec in expected]
+        self.expected = [(r.publisher, r.subscribers + rec * r.recorder) for r in expected]
         self.ready = not self.enabled
         self.node = node
         self._since = time.monotonic()
@@ -252,7 +264,7 @@ class SourceGate:
     """The publisher gate of a node's inputs (:class:`~..core.gate.SourceCheck` on subscriptions)."""
 
     def __init__(self, node: Node, cfg: cfgmod.Config, subs: Mapping[str, Subscription]) -> None:
-        expected = cfg.gate.expected_publishers
+        expected = cfg.sources.expected_publishers
         self.node = node
         self.subs = dict(subs)
         self.check_ = SourceCheck({sub.topic_name: expected for sub in subs.values()}, enabled=expected > 0)
@@ -351,7 +363,7 @@ def make_executor(kind: str | None = None) -> Any:
     if kind not in EXECUTORS:
         raise ConfigError(f"SCCDC_EXECUTOR = {kind!r}: expected one of {', '.join(EXECUTORS)}")
     if kind == "events":
-        from rclpy.experimental import EventsExecutor
+        from rclpy.experimental.events_executor import EventsExecutor
 
         return EventsExecutor()
     return SingleThreadedExecutor()
@@ -428,7 +440,7 @@ def spin_nodes(
         # spin_once in a loop: EventsExecutor.spin() fired no timer and ignored SIGINT and
         # SIGTERM here (rclpy 7.1.6); spin_once does both
         executor_errors = 0
-        while rclpy.ok() and not stop and not done(nodes):
+        while ok() and not stop and not done(nodes):
             try:
                 executor.spin_once(timeout_sec=0.1)
             except RuntimeError as exc:
@@ -462,14 +474,14 @@ def spin_nodes(
         if stop:
             # what close() had to say is out; after a signal, tear down in the order rclpy's
             # own handler does (context first)
-            rclpy.try_shutdown()
+            try_shutdown()
         for node in nodes:
             if executor is not None:
                 executor.remove_node(node)  # detached first: destroying an attached node can hang
             node.destroy_node()
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
-        rclpy.try_shutdown()
+        try_shutdown()
     if stop and code == 0:
         code = EXIT_SIGNAL_BASE + stop[0]
     return code

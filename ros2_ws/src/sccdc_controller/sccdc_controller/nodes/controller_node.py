@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -59,7 +60,7 @@ class ControllerNode(common.StackNode):
         self.cached: ControlCommand | None = None
         self.state_gate = common.state_gate(cfg)
         self.est_gate = InputGate("eso/estimate", {"q": (len(loop.observers.q0),), "xe_hat": (self.n,)},
-                                  cfg.gate.max_abs)
+                                  cfg.input_gate.max_abs)
         self.cmd_pub = self.create_publisher(ControlCommand, topics.COMMAND, common.STACK_QOS)
         self.status_pub = self.create_publisher(ConstraintStatus, topics.STATUS, common.STACK_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.STACK_QOS)
@@ -67,9 +68,8 @@ class ControllerNode(common.StackNode):
         events: dict[str, Any] = {}
         if watchdog is not None:
             for topic in (topics.STATE, topics.ESTIMATE):
-                events[topic] = SubscriptionEventCallbacks(
-                    deadline=lambda info, topic=topic: self.on_deadline(topic, info),
-                    liveliness=lambda info, topic=topic: self.on_liveliness(topic, info))
+                events[topic] = SubscriptionEventCallbacks(deadline=self._event(self.on_deadline, topic),
+                                                           liveliness=self._event(self.on_liveliness, topic))
         qos = common.watched_qos(cfg)
         self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, qos,
                                                   event_callbacks=events.get(topics.STATE))
@@ -84,12 +84,18 @@ class ControllerNode(common.StackNode):
             # event callbacks ("Unable to convert call argument"), so arrival times are checked too
             self.create_timer(watchdog.p.deadline_s / 2, self.on_watch_tick)
         self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
-        # command: plant and ESO; status: nobody but the recorder
-        self.match = common.MatchGate(self, cfg, [(self.cmd_pub, 2, 1), (self.status_pub, 0, 1),
-                                                  (self.diag_pub, 0, 1)])
+        self.match = common.MatchGate(self, cfg, [common.Readers(self.cmd_pub, subscribers=2),  # plant and ESO
+                                                  common.Readers(self.status_pub, subscribers=0),
+                                                  common.Readers(self.diag_pub, subscribers=0)])
         self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)
         self.stops: list[str] = []
         self.get_logger().info(f"law {self.law_name}, n = {self.n}")
+
+    @staticmethod
+    def _event(handler: Callable[[str, Any], None], topic: str) -> Callable[[Any], None]:
+        def callback(info: Any) -> None:
+            handler(topic, info)
+        return callback
 
     # -- runtime gain changes ------------------------------------------------------------
     def accept(self, cfg: Config) -> str | None:

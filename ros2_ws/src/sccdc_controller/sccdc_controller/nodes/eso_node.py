@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from sccdc_msgs.msg import ControlCommand, EsoEstimate, PlantState
@@ -41,7 +42,7 @@ class EsoNode(common.StackNode):
         self.cached: EsoEstimate | None = None
         self.counters = {"command_mismatch": 0, "observer_restarts": 0}
         self.state_gate = common.state_gate(self.cfg)
-        self.cmd_gate = InputGate("controller/command", {"u": (1,)}, self.cfg.gate.max_abs)
+        self.cmd_gate = InputGate("controller/command", {"u": (1,)}, self.cfg.input_gate.max_abs)
         self.commands: dict[int, float] = {}
         self.pub = self.create_publisher(EsoEstimate, topics.ESTIMATE, common.watched_qos(self.cfg))
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.STACK_QOS)
@@ -52,8 +53,8 @@ class EsoNode(common.StackNode):
         # publisher of it is reported, and the commands it sends are not compared
         self.cmd_sources = common.SourceGate(self, self.cfg, {"command": self.cmd_sub})
         self.trusted_snapshot = self.state_gate.snapshot()
-        # estimate: controller (+ recorder); diagnostics: the recorder
-        self.match = common.MatchGate(self, self.cfg, [(self.pub, 1, 1), (self.diag_pub, 0, 1)])
+        self.match = common.MatchGate(self, self.cfg, [common.Readers(self.pub, subscribers=1),  # the controller
+                                                       common.Readers(self.diag_pub, subscribers=0)])
         self.pending: Config | None = None
         self.get_logger().info(f"observers {list(self.rt.bank.state_names)}")
 
@@ -130,7 +131,7 @@ class EsoNode(common.StackNode):
         if seq % self.cfg.diagnostics.every == 0 or self.cmd_sources.reason:
             self.report(msg.header.stamp, seq)
 
-    def report(self, st: object, seq: int) -> None:
+    def report(self, st: Time, seq: int) -> None:
         level, text = common.gate_level(self.state_gate, self.cmd_gate)
         if self.cmd_sources.reason:
             level, text = DiagnosticStatus.ERROR, self.cmd_sources.reason
@@ -138,7 +139,7 @@ class EsoNode(common.StackNode):
             level, text = DiagnosticStatus.ERROR, self.sources.reason + "; nothing estimated from it"
         values = {**common.gate_values(state=self.state_gate, command=self.cmd_gate), **self.counters,
                   "sample": seq, "withheld_untrusted_source": self.sources.check_.withheld}
-        self.diag_pub.publish(common.diagnostic("eso", level, text, values, st))  # type: ignore[arg-type]
+        self.diag_pub.publish(common.diagnostic("eso", level, text, values, st))
 
 
 def main(args: list[str] | None = None) -> int:

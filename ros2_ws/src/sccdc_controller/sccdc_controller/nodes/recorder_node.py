@@ -25,9 +25,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
+from rclpy.utilities import ok
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
@@ -111,7 +111,7 @@ class RecorderNode(common.StackNode):
 
     def _audit_source(self, topic: str) -> None:
         want = self.expected_publishers.get(topic)
-        if want is None or self.cfg.gate.expected_publishers == 0:
+        if want is None or self.cfg.sources.expected_publishers == 0:
             return
         count = self.subs[topic].get_publisher_count()
         if count != want and topic != topics.STOP:
@@ -187,7 +187,7 @@ class RecorderNode(common.StackNode):
         self.finished = False
         self.draining = True
         end = time.monotonic() + seconds
-        while rclpy.ok() and time.monotonic() < end:
+        while ok() and time.monotonic() < end:
             spin()
         self.finished = True
 

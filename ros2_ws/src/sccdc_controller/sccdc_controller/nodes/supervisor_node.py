@@ -27,7 +27,7 @@ class SupervisorNode(common.StackNode):
         super().__init__("supervisor", **kwargs)
         margin = self.cfg.supervisor.margin
         self.limits = tuple((1.0 - margin) * k for k in self.cfg.plant.k_c)
-        self.gate = common.state_gate(self.cfg)
+        self.state_gate = common.state_gate(self.cfg)
         self.tripped: str | None = None
         self.stop_pub = self.create_publisher(String, topics.STOP, common.STOP_QOS)
         self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, common.STACK_QOS)
@@ -40,9 +40,9 @@ class SupervisorNode(common.StackNode):
         if not self.sources.trusted(time.monotonic()):
             self.trip(f"{self.sources.reason} at sample {msg.seq}")
             return
-        verdict = self.gate.check(msg.seq, common.stamp_ns(msg), common.state_fields(msg))
+        verdict = self.state_gate.check(msg.seq, common.stamp_ns(msg), common.state_fields(msg))
         if verdict is Verdict.REJECT:
-            self.trip(f"invalid plant state ({self.gate.last_reason}) at sample {msg.seq}")
+            self.trip(f"invalid plant state ({self.state_gate.last_reason}) at sample {msg.seq}")
             return
         # the measured state, as a real supervisor sees it (x_true exists in simulation only)
         for i, (v, lim) in enumerate(zip(msg.x, self.limits, strict=True)):
