@@ -108,24 +108,29 @@ def test_launch_file_parses_and_names_existing_executables_and_params() -> None:
 # lockstep over ROS == offline simulator
 # ------------------------------------------------------------------------------------
 @pytest.mark.parametrize(
-    ("example", "law", "composed"),
-    [("example1", "sccdc", False), ("example2", "sccdc", False), ("example2", "pi", True)],
+    ("example", "law", "composed", "sets"),
+    [("example1", "sccdc", False, []), ("example2", "sccdc", False, []), ("example2", "pi", True, []),
+     # the actuator's limits and the measurement noise live in the same core objects
+     ("example1", "sccdc", True, ["plant.u_max=1e4", "plant.du_max=5e7", "plant.noise_std=[0.001,0.05]"])],
 )
 def test_lockstep_over_ros_reproduces_the_offline_simulation(
-    example: str, law: str, composed: bool, tmp_path: Path, figure: Any) -> None:
+        example: str, law: str, composed: bool, sets: list[str], tmp_path: Path, figure: Any) -> None:
     config = str(EXAMPLES / f"{example}.yaml")
     duration = 0.05
     bag = tmp_path / "bag"
-    info = runner.run_stack(config, law, duration, 1e-4, bag, [], composed, quiet=True)
-    cfg = cfgmod.load(config, [f"duration_s={duration}"])
+    info = runner.run_stack(config, law, duration, 1e-4, bag, sets, composed, quiet=True)
+    cfg = cfgmod.load(config, [*sets, f"duration_s={duration}"])
     offline = simulate(build_loop(cfg, law))
     rec = analysis.result_from_bag(build_loop(cfg, law), bag, 0.0, run=info["run"])
     assert rec.x.shape == offline.x.shape == (info["steps"] + 1, cfg.n)
     np.testing.assert_allclose(rec.x, offline.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(rec.u, offline.u, rtol=0, atol=1e-9)
     np.testing.assert_allclose(rec.q, offline.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rec.u_applied, offline.u_applied, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rec.x_meas, offline.x_meas, rtol=0, atol=1e-9)
     worst = float(np.max(np.abs(rec.x - offline.x)))
-    figure("lockstep_equal", worst, f"{example}/{law} composed={composed}: max |x_ros - x_offline| = {worst:.3g}")
+    figure("lockstep_equal", worst, f"{example}/{law} composed={composed} {' '.join(sets)}: max |x_ros - x_offline| "
+                                    f"= {worst:.3g}")
     audit = json.loads((bag / "recording.json").read_text())
     assert audit["recorded_equals_published"] is True
     for topic in ("/plant/state", "/eso/estimate", "/controller/command", "/controller/status"):

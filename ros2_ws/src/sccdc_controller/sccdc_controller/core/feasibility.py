@@ -63,7 +63,8 @@ _TERM_ADVICE = {
                  "smoothly",
     "BLF damping": "lower sccdc.b[{j}] (the term b omega^2 z / (2 D) grows with b and omega)",
     "observer damping": "lower sccdc.b[{j}] (the term b (omega_k d alpha/d x_k)^2 z / (2 D)) or eso.omega",
-    "coupling": "the ratio sccdc.b[{jm}] / sccdc.b[{j}] of the coupling term",
+    "coupling": "the coupling term mu b_{{i-1}} z_{{i-1}} D_i / (b_i D_{{i-1}}) grows with sccdc.b[{jm}] / "
+                "sccdc.b[{j}] and with mu of the channel before: raise sccdc.b[{j}]",
 }
 
 

@@ -224,7 +224,8 @@ def simulate(loop: Loop, duration_s: float | None = None, progress: Callable[[fl
                          n_alpha=law.layout.n_alpha, duration_s=duration, dt_s=dt, u_limit=cfg.plant.u_max,
                          du_limit=cfg.plant.du_max)
     chunks = _Chunks(loop, metrics, max(1, math.ceil((steps + 1) / max(1, max_samples))), len(q))
-    inside = compile_box_check(k_c if stop_at_violation else tuple(DIVERGED_FACTOR * k for k in k_c))
+    limits = k_c if stop_at_violation else tuple(DIVERGED_FACTOR * k for k in k_c)
+    inside = compile_box_check(limits)
     rows: list[tuple[float, ...]] = []
     append = rows.append
     crossed: BarrierCrossedError | None = None
@@ -258,7 +259,7 @@ def simulate(loop: Loop, duration_s: float | None = None, progress: Callable[[fl
             raise SimulationError(f"plant integration failed at t = {t:.6g} s: {exc}") from None
         append((t, *xt, *x, *q, *out, applied))
         if not inside(xt):
-            i = next(j for j, v in enumerate(xt) if not abs(v) <= k_c[j])
+            i = next(j for j, v in enumerate(xt) if not abs(v) <= limits[j])
             v = xt[i]
             if _finite(v) and abs(v) <= DIVERGED_FACTOR * k_c[i]:
                 stopped = f"stopped at the first violation: |x{i + 1}| = {abs(v):.6g} > k_c{i + 1} = {k_c[i]:g} " \
