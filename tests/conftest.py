@@ -62,3 +62,13 @@ def figure(request: pytest.FixtureRequest) -> Any:
                                     "text": text or f"{key}: {value}"}) + "\n")
 
     return record
+
+
+def spin_until(executor: Any, done: Any, timeout_s: float = 10.0) -> None:
+    """Spin ``executor`` until ``done()`` (fails the test after ``timeout_s``)."""
+    import time
+
+    end = time.monotonic() + timeout_s
+    while not done():
+        assert time.monotonic() < end, "timed out waiting for the node"
+        executor.spin_once(timeout_sec=0.01)

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from conftest import EXAMPLES, ROOT
+from conftest import spin_until as _spin_until
 
 rclpy = pytest.importorskip("rclpy", reason="ROS 2 wheels not importable (run through bin/test)")
 
@@ -28,6 +29,7 @@ from rclpy.serialization import deserialize_message  # noqa: E402
 from sccdc_controller import analysis, bags, runner  # noqa: E402
 from sccdc_controller.core import config as cfgmod  # noqa: E402
 from sccdc_controller.core.simulate import build_loop, simulate  # noqa: E402
+from sccdc_controller.nodes import topics  # noqa: E402
 from sccdc_controller.nodes.common import STACK_QOS  # noqa: E402
 from sccdc_msgs.msg import ControlCommand, EsoEstimate, PlantState  # noqa: E402
 
@@ -56,13 +58,6 @@ def ros_context(request: pytest.FixtureRequest) -> Iterator[Callable[[Path, list
 
     yield init
     rclpy.try_shutdown()
-
-
-def _spin_until(executor: Any, done: Callable[[], bool], timeout_s: float = 10.0) -> None:
-    end = time.monotonic() + timeout_s
-    while not done():
-        assert time.monotonic() < end, "timed out waiting for the node"
-        executor.spin_once(timeout_sec=0.01)
 
 
 def _recorded(bag: Path, topic: str) -> list[Any]:
@@ -111,31 +106,36 @@ def test_launch_file_parses_and_names_existing_executables_and_params() -> None:
     ("example", "law", "composed", "sets"),
     [("example1", "sccdc", False, []), ("example2", "sccdc", False, []), ("example2", "pi", True, []),
      # the actuator's limits and the measurement noise live in the same core objects
-     ("example1", "sccdc", True, ["plant.u_max=1e4", "plant.du_max=5e7", "plant.noise_std=[0.001,0.05]"])],
+     ("example1", "sccdc", True, ["plant.u_max=1e4", "plant.du_max=5e7", "plant.noise_std=[0.001,0.05]"]),
+     # MuJoCo as the truth, through JointState and Float64MultiArray; noise and scales round-trip too
+     ("mujoco_pendulum", "sccdc", False, []),
+     ("mujoco_pendulum", "fnrcdc", True, ["plant.noise_std=[0.001,0.01]", "interface.scale=[2.0,0.5]",
+                                         "plant.k_c=[2.0,1.5]", "sccdc.L=[1.0,1.2]"]),
+     ("mujoco_flexjoint", "sccdc", True, ["interface.applied=effort", "interface.effort_joint=motor"])],
 )
 def test_lockstep_over_ros_reproduces_the_offline_simulation(
         example: str, law: str, composed: bool, sets: list[str], tmp_path: Path, figure: Any) -> None:
     config = str(EXAMPLES / f"{example}.yaml")
     duration = 0.05
     bag = tmp_path / "bag"
-    info = runner.run_stack(config, law, duration, 1e-4, bag, sets, composed, quiet=True)
+    info = runner.run_stack(config, law, duration, cfgmod.load(config).dt_s, bag, sets, composed, quiet=True)
     cfg = cfgmod.load(config, [*sets, f"duration_s={duration}"])
     offline = simulate(build_loop(cfg, law))
     rec = analysis.result_from_bag(build_loop(cfg, law), bag, 0.0, run=info["run"])
     assert rec.x.shape == offline.x.shape == (info["steps"] + 1, cfg.n)
-    np.testing.assert_allclose(rec.x, offline.x, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(rec.u, offline.u, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(rec.q, offline.q, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(rec.u_applied, offline.u_applied, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(rec.x_meas, offline.x_meas, rtol=0, atol=1e-9)
+    # bit for bit: the nodes make the offline loop's calls on the same core objects
+    for name in ("x", "u", "q", "u_applied", "x_meas"):
+        np.testing.assert_array_equal(getattr(rec, name), getattr(offline, name), err_msg=name)
     worst = float(np.max(np.abs(rec.x - offline.x)))
     figure("lockstep_equal", worst, f"{example}/{law} composed={composed} {' '.join(sets)}: max |x_ros - x_offline| "
                                     f"= {worst:.3g}")
     audit = json.loads((bag / "recording.json").read_text())
     assert audit["recorded_equals_published"] is True
-    for topic in ("/plant/state", "/eso/estimate", "/controller/command", "/controller/status"):
-        entry = audit["topics"][topic]
+    for topic in topics.loop(cfg.interface.command):
+        entry = audit["topics"]["/" + topic]
         assert entry["recorded"] == entry["published"] == info["steps"] + 1
+    if cfg.interface.state == "joint_state":
+        assert audit["topics"]["/joint_states"]["recorded"] == info["steps"] + 1
 
 
 def test_run_command_prints_the_metrics_of_simulate(tmp_path: Path) -> None:
@@ -906,7 +906,7 @@ def test_forged_commands_are_never_applied_and_the_run_exits_non_zero_saying_why
         intruder.cmd_pub = intruder.node.create_publisher(ControlCommand, "controller/command", STACK_QOS)
         intruder.forging = True
 
-    code, out, bag = _run_with(tmp_path, ["--duration", "0.4", "--composed"], forge)
+    code, out, bag = _run_with(tmp_path, ["--duration", "1.5", "--composed"], forge)
     assert code == 1, out[-3000:]
     assert "untrusted source" in out and "/controller/command" in out, out[-3000:]
     rec = json.loads((bag / "recording.json").read_text())
@@ -925,12 +925,12 @@ def test_a_stop_from_no_supervisor_is_not_honoured_but_reported_and_the_run_exit
     def stop(intruder: _Intruder) -> None:
         intruder.stop_pub.publish(intruder.String(data="halt by an intruder"))
 
-    code, out, bag = _run_with(tmp_path, ["--duration", "0.3", "--composed"], stop)
+    code, out, bag = _run_with(tmp_path, ["--duration", "1.0", "--composed"], stop)
     assert code == 1, out[-3000:]
     assert "halt by an intruder" in out and "ignored: no supervisor is configured" in out, out[-3000:]
     rec = json.loads((bag / "recording.json").read_text())
     assert rec["stops"] and rec["stops"][0]["verdict"].startswith("ignored") and rec["stopped"] is None
-    assert rec["topics"]["/plant/state"]["recorded"] == 3001  # the run was not cut short
+    assert rec["topics"]["/plant/state"]["recorded"] == 10001  # the run was not cut short
     figure("stop_foreign", 1, "a stop from no supervisor: reported at ERROR, not honoured, the run complete, exit 1")
 
 

@@ -22,7 +22,10 @@ publisher; any other stop is reported at ERROR and ignored.
 
 from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
+from typing import Any
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -33,7 +36,8 @@ from sccdc_controller.core.gate import InputGate, Verdict, stop_verdict
 from sccdc_controller.core.metrics import QuantileSketch
 from sccdc_controller.core.plant import build_plant_runtime, sampled_plant
 from sccdc_controller.nodes import common, topics
-from sccdc_msgs.msg import ControlCommand, PlantState
+from sccdc_controller.nodes.joints import CommandSource, JointPublisher
+from sccdc_msgs.msg import PlantState
 
 
 class PlantSimNode(common.StackNode):
@@ -42,10 +46,14 @@ class PlantSimNode(common.StackNode):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("plant_sim", **kwargs)
         cfg = self.cfg
-        self.plant = sampled_plant(cfg, build_plant_runtime(cfg))
+        files = common.params_files(sys.argv)
+        # a relative plant.mjcf is relative to the params file, as offline
+        self.plant = sampled_plant(cfg, build_plant_runtime(cfg),
+                                   mjcf_dir=Path(files[0]).resolve().parent if files else None)
         self.dt_s = cfg.dt_s
         self.last_k = cfg.steps
-        self.cmd_gate = InputGate("controller/command", {"u": (1,)}, cfg.input_gate.max_abs)
+        self.command_source = CommandSource(cfg)
+        self.cmd_gate = InputGate(self.command_source.topic, {"u": (1,)}, cfg.input_gate.max_abs)
         self.started = False
         self.done = False
         self.last_progress_wall = time.monotonic()
@@ -57,14 +65,22 @@ class PlantSimNode(common.StackNode):
         self.state_pub = self.create_publisher(PlantState, topics.STATE, common.watched_qos(cfg))
         self.clock_pub = self.create_publisher(Clock, topics.CLOCK, common.STACK_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.STACK_QOS)
-        # state: ESO and controller (and the supervisor); clock and diagnostics: the recorder
-        watchers = 2 + (1 if cfg.supervisor.enabled and not self.realtime else 0)
-        expected = [common.Readers(self.state_pub, watchers), common.Readers(self.diag_pub, 0)]
+        supervisor = 1 if cfg.supervisor.enabled and not self.realtime else 0
+        self.joints: JointPublisher | None = None
+        if cfg.interface.state == "joint_state":
+            # the stack reads joint_states; plant/state stays the truth for evaluation (recorder, supervisor)
+            self.joints = JointPublisher(self, cfg, self.plant)
+            expected = [common.Readers(self.joints.pub, 2), common.Readers(self.state_pub, supervisor),
+                        common.Readers(self.diag_pub, 0)]
+        else:
+            # state: ESO and controller (and the supervisor); clock and diagnostics: the recorder
+            expected = [common.Readers(self.state_pub, 2 + supervisor), common.Readers(self.diag_pub, 0)]
         if not self.realtime:
             expected.append(common.Readers(self.clock_pub, 0))
         self.match = common.MatchGate(self, cfg, expected)
         callback = self.on_command_rt if self.realtime else self.on_command
-        self.cmd_sub = self.create_subscription(ControlCommand, topics.COMMAND, callback, common.STACK_QOS)
+        self.cmd_sub = self.create_subscription(self.command_source.msg_type, self.command_source.topic, callback,
+                                                common.STACK_QOS)
         self.sources = common.SourceGate(self, cfg, {"command": self.cmd_sub})
         self.trusted_snapshot = self.cmd_gate.snapshot()
         self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)
@@ -108,6 +124,8 @@ class PlantSimNode(common.StackNode):
         msg.delta = list(p.disturbance())
         msg.u_applied = p.u_applied
         self.state_pub.publish(msg)
+        if self.joints is not None:
+            self.joints.publish(st)
         if k % self.cfg.diagnostics.every == 0:
             self.publish_diagnostics(st)
         return msg
@@ -160,23 +178,36 @@ class PlantSimNode(common.StackNode):
             self.last_progress_wall = now
             self.publish_sample()
 
-    def on_command(self, msg: ControlCommand) -> None:
+    def read_command(self, msg: Any) -> tuple[int, int, int, float] | None:
+        """``(seq, state_seq, stamp_ns, u)`` of a command of either interface; None if unreadable."""
+        try:
+            return self.command_source.read(msg, self.plant.k)
+        except ValueError as exc:
+            self.cmd_gate.reject("length", str(exc))
+            self.get_logger().error(f"rejected {self.cmd_gate.last_reason}", throttle_duration_sec=1.0)
+            return None
+
+    def on_command(self, msg: Any) -> None:
         if self.done or not self.started:
             return
+        cmd = self.read_command(msg)
+        if cmd is None:
+            return
+        seq, state_seq, stamp_ns, u = cmd
         if not self.commands_trusted():
             # a second command source: advance on the safe command, never on either stream
-            if msg.state_seq == self.plant.k:
+            if state_seq == self.plant.k:
                 self.step(self.safe_u())
             return
-        verdict = self.cmd_gate.check(msg.seq, common.stamp_ns(msg), {"u": (msg.u,)})
+        verdict = self.cmd_gate.check(seq, stamp_ns, {"u": (u,)})
         if verdict is Verdict.REJECT:
             self.get_logger().error(f"rejected {self.cmd_gate.last_reason}", throttle_duration_sec=1.0)
             return
-        if verdict is Verdict.REPEAT or msg.state_seq != self.plant.k:
+        if verdict is Verdict.REPEAT or state_seq != self.plant.k:
             return  # an answer to a repeated sample, already applied
         self.trusted_snapshot = self.cmd_gate.snapshot()
-        self.last_trusted_u = msg.u
-        self.step(msg.u)
+        self.last_trusted_u = u
+        self.step(u)
 
     def step(self, u: float) -> None:
         if self.plant.k >= self.last_k:
@@ -188,18 +219,21 @@ class PlantSimNode(common.StackNode):
         self.publish_sample()
 
     # -- real time ----------------------------------------------------------------------
-    def on_command_rt(self, msg: ControlCommand) -> None:
-        if not self.commands_trusted():
+    def on_command_rt(self, msg: Any) -> None:
+        cmd = self.read_command(msg)
+        if cmd is None or not self.commands_trusted():
             return
-        if self.cmd_gate.check(msg.seq, common.stamp_ns(msg), {"u": (msg.u,)}) is not Verdict.NEW:
+        seq, state_seq, stamp_ns, u = cmd
+        if self.cmd_gate.check(seq, stamp_ns, {"u": (u,)}) is not Verdict.NEW:
             return
         self.trusted_snapshot = self.cmd_gate.snapshot()
         if self.started:
-            # sample-to-command latency on the plant's own clock (the stamp is its own)
-            self.latency_ms.add((self.now_ns() - common.stamp_ns(msg)) / 1e6)
             self.commands_seen += 1
-            self.late += msg.state_seq < self.plant.k  # after the next sample was taken: a period late
-        self.u_latest = self.last_trusted_u = msg.u
+            if not self.command_source.float64:
+                # sample-to-command latency on the plant's own clock (the stamp is its own)
+                self.latency_ms.add((self.now_ns() - common.stamp_ns(msg)) / 1e6)
+                self.late += state_seq < self.plant.k  # after the next sample was taken: a period late
+        self.u_latest = self.last_trusted_u = u
         self.started = True
         self.last_cmd_wall = time.monotonic()
         if self.timed_out:

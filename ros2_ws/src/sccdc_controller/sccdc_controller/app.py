@@ -58,6 +58,18 @@ def signals_raise(signums: tuple[int, ...] = (signal.SIGTERM, signal.SIGHUP)) ->
             signal.signal(s, h)
 
 
+def worker_init() -> None:
+    """Initializer of a local worker process: the client owns the signals.
+
+    Ctrl-C reaches the whole process group; the client reports the interruption and
+    shuts its workers down (SIGTERM, which must end a worker quietly rather than run
+    the handler it inherited from the client and print a traceback).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for s in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(s, signal.SIG_DFL)
+
+
 def crash_dir() -> Path:
     return cache_dir() / "crashes"
 

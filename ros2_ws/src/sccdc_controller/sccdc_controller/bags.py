@@ -39,9 +39,11 @@ TYPE_OF_TOPIC = {
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/clock": "rosgraph_msgs/msg/Clock",
     "/supervisor/stop": "std_msgs/msg/String",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
 }
 #: every message type a bag of ours may hold; replay publishes these only
-KNOWN_TYPES = frozenset({*TYPE_OF_TOPIC.values(), "sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray"})
+KNOWN_TYPES = frozenset(TYPE_OF_TOPIC.values())
 LOOP_TOPICS = ("/plant/state", "/eso/estimate", "/controller/command", "/controller/status")
 _STORAGE_SUFFIXES = (".mcap", ".db3")
 #: the largest metadata.yaml / run.json / recording.json read
@@ -309,7 +311,8 @@ def samples(path: str | Path, pending_limit: int = 100_000) -> Iterator[Sample]:
 
     Memory is bounded by how far out of order the topics are (``pending_limit``). Repeated
     messages (lockstep retransmissions) are read once. A sample is yielded, in order, once
-    it has its estimate, command and status, or once it is :data:`JOIN_WINDOW` samples
+    it has its estimate, command and status (the command is the one the status reports), or
+    once it is :data:`JOIN_WINDOW` samples
     older than the newest state, or at the end; an unanswered one (a real-time plant's
     sample the controller did not see) has ``answered`` False.
     """
@@ -323,11 +326,15 @@ def samples(path: str | Path, pending_limit: int = 100_000) -> Iterator[Sample]:
             if s.q is None:
                 s.q, s.xe_hat = _floats(msg.q), _floats(msg.xe_hat)
         elif topic == "/controller/command":
-            if s.u is None:
+            if s.u is None and not s.controller:
                 s.u = float(msg.u)
         elif not s.controller:
             s.z, s.margin = _floats(msg.z), _floats(msg.margin)
             s.controller, s.failure = str(msg.controller), str(msg.failure)
+            # the controller's own word on what it sent (NaN: nothing): a command topic may hold
+            # another publisher's messages (a forged source), and a float64_multi_array
+            # controller sends no ControlCommand at all
+            s.u = float(msg.u) if math.isfinite(msg.u) else None
 
     def complete(s: Sample) -> bool:
         return s.answered and bool(s.controller)

@@ -310,6 +310,46 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0 if doc["runs_with_violations"] == 0 and doc["errors"] == 0 else 1
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    from .sweep import default_workers
+    from .tune import check_resume, parse_fix, tune
+
+    cpus = default_workers()
+    workers = args.workers or cpus
+    if not 1 <= workers <= cpus:
+        raise InputError(f"--workers {workers}: this machine has {cpus} CPUs for this process; expected 1 to {cpus}")
+    if args.u_max is not None and not (math.isfinite(args.u_max) and args.u_max > 0):
+        raise InputError(f"--u-max {args.u_max!r}: expected a finite limit > 0")
+    default = Path(f"out/tune-{Path(args.config).stem}")
+    if args.resume:
+        out = Path(args.out or default)
+        check_resume(out)  # its summary, tuned.yaml and figures are remade from the whole study
+    else:
+        out = fresh_dir(args.out, "--out") if args.out else new_run_dir(default)
+    doc = tune(args.config, list(args.sets), out, trials=args.trials, timeout_s=args.timeout, workers=workers,
+               seed=args.seed, robust=args.robust, fixed=parse_fix(args.fix), u_max=args.u_max,
+               resume=args.resume, sampler=args.sampler)
+    print(f"sccdc tune {args.config}: {doc['trials']} trials ({doc['feasible_trials']} feasible) in "
+          f"{doc['wall_s']:.0f} s on {doc['engine']}, {doc['robust_draws']} robust draws")
+    start = doc["start"]
+    if "refused" in start:
+        print(f"  start: refused: {start['refused']}")
+    else:
+        print(f"  start: steady max |e| {start['tracking_error']['max_abs_steady']:.4g}, max |u| "
+              f"{start['u_max_abs']:.4g}")
+    if doc["best"] is not None:
+        b = doc["best"]
+        print(f"  tuned: steady max |e| {b['tracking_error']['max_abs_steady']:.4g}, max |u| {b['u_max_abs']:.4g}; "
+              f"first feasible at trial {doc['trials_to_first_feasible']}, best at trial {doc['trials_to_best']}")
+        for key, value in doc["best_values"].items():
+            print(f"    {key}: {[float(f'{v:.6g}') for v in value]}")
+        print(f"tuned.yaml, summary.json, history.png and tuned_vs_start.png written to {out}/")
+    else:
+        print(f"summary.json and history.png written to {out}/")
+    print(doc["verdict"])
+    return 0 if doc["best"] is not None else 1
+
+
 PARAMS_DOC = "docs/parameters.md"
 
 
@@ -435,6 +475,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue the sweep in --out: rerun only the seeds not "
                                                          "in its runs.jsonl")
     p.set_defaults(func=cmd_sweep)
+    p = command("tune", "search SCCDC gains that keep the constraints, respect the actuator and track best; exit 0 "
+                        "with feasible gains, 1 when none was found in the budget")
+    _add_common(p)
+    p.add_argument("--trials", type=_count, default=200, help="trials to run (default 200)")
+    p.add_argument("--timeout", type=_positive, help="stop starting trials after this many seconds")
+    p.add_argument("--workers", type=_count, help="local processes evaluating trials (default: every CPU)")
+    p.add_argument("--seed", type=_count, default=1, help="seed of the sampler and of the robust draws")
+    p.add_argument("--robust", type=_count, default=0, help="draws of the sweep.* ranges every trial must pass")
+    p.add_argument("--fix", action="append", default=[], metavar="NAME",
+                   help="hold sccdc.k, sccdc.b, sccdc.L or eso.omega at the config's value (repeatable)")
+    p.add_argument("--u-max", type=float, help="the actuator limit |u| <= U (default: plant.u_max)")
+    p.add_argument("--sampler", choices=("tpe", "random"), default="tpe", help="Optuna sampler (default tpe)")
+    p.add_argument("--out", help="a new or empty directory (default: out/tune-<config>/<date>-<time>)")
+    p.add_argument("--resume", action="store_true", help="continue the study in --out (its study.db)")
+    p.set_defaults(func=cmd_tune)
     p = command("params", "list every parameter with its range")
     p.add_argument("--markdown", action="store_true", help=f"as the Markdown table of {PARAMS_DOC}")
     p.set_defaults(func=cmd_params)

@@ -44,3 +44,18 @@ def chain_params(n: int, **over: Any) -> dict[str, Any]:
 
 def make_config(params: dict[str, Any]) -> cfgmod.Config:
     return cfgmod.make(params, "<code>")
+
+
+def params_yaml(params: dict[str, Any], header: str = "") -> str:
+    """``params`` (dotted names) as a ROS 2 params file, the layout every tool reads."""
+    import yaml
+
+    tree: dict[str, Any] = {}
+    for name, value in params.items():
+        node = tree
+        *parents, leaf = name.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    body = yaml.safe_dump({"/**": {"ros__parameters": tree}}, sort_keys=False, default_flow_style=None)
+    return "".join(f"# {line}\n" for line in header.splitlines()) + body

@@ -344,3 +344,65 @@ def sweep_margins(margins: np.ndarray, path: Path, controller: str, runs: int, v
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------
+# tune
+# ------------------------------------------------------------------------------------
+def tune_history(rows: Sequence[tuple[int, float, bool]], path: Path) -> None:
+    """Every trial's objective (feasible or not) and the best feasible one so far, against the trial."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    if rows:
+        n = np.array([r[0] for r in rows])
+        v = np.array([r[1] for r in rows])
+        ok = np.array([r[2] for r in rows])
+        real = v < 1e5  # trials refused before a full run have no steady error
+        ax.scatter(n[ok & real], v[ok & real], s=10, color="tab:blue", label="feasible trial")
+        ax.scatter(n[~ok & real], v[~ok & real], s=8, color="tab:red", alpha=0.4, marker="x", label="infeasible trial")
+        best, line = np.inf, []
+        for k, val, feasible in rows:
+            if feasible:
+                best = min(best, val)
+            line.append((k, best))
+        pts = [(k, b) for k, b in line if np.isfinite(b)]
+        if pts:
+            ax.step([k for k, _ in pts], [b for _, b in pts], where="post", color="k", label="best feasible so far")
+        if np.any(real & (v > 0)):  # log needs a positive value to show; an all-refused study has none
+            ax.set_yscale("log")
+        else:
+            ax.text(0.5, 0.5, "no trial ran to the end: every one was refused before or during its run",
+                    transform=ax.transAxes, ha="center", va="center")
+    ax.set_xlabel("trial")
+    finish_panel(ax, "steady max |x1 - x1d|")
+    fig.suptitle("sccdc tune: the search")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def tuned_vs_start(tuned: SimResult, start: SimResult | None, cfg: Config, path: Path) -> None:
+    """Tracking error, states with their bands and u with its limit: the tuned run and the start's."""
+    plt = _plt()
+    n = cfg.n
+    fig, axes = plt.subplots(n + 2, 1, figsize=(8, 2.2 * (n + 2)), sharex=True, squeeze=False)
+    runs = [("tuned", tuned, "tab:blue")] + ([("start", start, "tab:gray")] if start is not None else [])
+    for label, r, color in runs:
+        axes[0, 0].plot(r.t, r.x[:, 0] - r.x1d, color=color, lw=1, label=label)
+        for i in range(n):
+            axes[1 + i, 0].plot(r.t, r.x[:, i], color=color, lw=1, label=label)
+        axes[n + 1, 0].plot(r.t, r.u, color=color, lw=1, label=f"u ({label})")
+    _symlog_error(axes[0, 0], tuned.t, tuned.x[:, 0] - tuned.x1d)
+    finish_panel(axes[0, 0], f"x1 - x1d{_unit(cfg, 0)}")
+    for i in range(n):
+        top = max(cfg.plant.k_c[i] * 1.1, float(np.nanmax(np.abs(tuned.x[:, i]))))
+        constraint_band(axes[1 + i, 0], cfg.plant.k_c[i], top, i, cfg.plant.units[i])
+        finish_panel(axes[1 + i, 0], f"x{i + 1}{_unit(cfg, i)}")
+    limit_lines(axes[n + 1, 0], cfg.plant.u_max)
+    finish_panel(axes[n + 1, 0], "u")
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.suptitle("sccdc tune: the tuned gains" + (" against the start" if start is not None else
+                                                  " (the start was refused)"))
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -30,11 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from .app import Progress
+from .app import Progress, worker_init
 from .core import config as cfgmod
 from .core.config import LawName
+from .core.draws import draw, draw_loop
 from .core.errors import BadResultError, InputError, SimulationError
-from .core.feasibility import Report, check, initial_checks
+from .core.feasibility import check
 from .core.simulate import Loop, build_loop, simulate, step_budget
 
 MAX_RUNS = 10_000_000
@@ -55,25 +56,6 @@ class SweepTask:
         return json.dumps([self.config_text, self.sets, self.law])
 
 
-@dataclass(frozen=True)
-class Draw:
-    seed: int
-    constants: dict[str, float]
-    x0: tuple[float, ...]
-    xe0_error: tuple[float, ...]
-
-
-def draw(cfg: cfgmod.Config, seed: int) -> Draw:
-    rng = np.random.default_rng(seed)
-    consts = dict(cfg.plant.constants)
-    for name, (lo, hi) in sorted(cfg.sweep.constants.items()):
-        consts[name] = float(rng.uniform(lo, hi))
-    sw = cfg.sweep
-    x0 = tuple(float(rng.uniform(lo, hi)) for lo, hi in zip(sw.x0_lo, sw.x0_hi, strict=True))
-    xe = tuple(float(rng.uniform(lo, hi)) for lo, hi in zip(sw.xe0_lo, sw.xe0_hi, strict=True))
-    return Draw(seed, consts, x0, xe)
-
-
 #: per worker process: the config and the loop of each task, built (and derived) once
 _WORKER: dict[str, tuple[cfgmod.Config, Loop]] = {}
 
@@ -88,27 +70,14 @@ def _loop_of(task: SweepTask) -> tuple[cfgmod.Config, Loop]:
     return entry
 
 
-def _first_error(report: Report) -> str:
-    errs = report.errors()
-    return f"{errs[0].condition}: {errs[0].message}" if errs else ""
-
-
 def run_draw(task: SweepTask, seed: int) -> dict[str, Any]:
     """One run of the sweep: a pure function of ``(task, seed)``."""
     cfg, base = _loop_of(task)
     d = draw(cfg, seed)
-    truth = tuple(d.constants[c] for c in base.plant.constant_names)
-    # the observer sees the measured x(0) and an initial disturbance estimate off by the
-    # drawn error (relative to the true Delta(0, x(0)))
-    delta0 = base.runtime.with_constants(truth).delta(0.0, d.x0)
-    q_cfg = cfg.with_values({"plant.x0": list(d.x0), "eso.xhat0": list(d.x0),
-                             "eso.xe0": [a + b for a, b in zip(delta0, d.xe0_error, strict=True)]})
-    loop = base.for_run(d.x0, base.observers.bank.initial_state(q_cfg), truth)
+    loop, refused = draw_loop(base, cfg, seed)
     row: dict[str, Any] = {"seed": seed, "constants": d.constants, "x0": d.x0, "xe0_error": d.xe0_error}
-    report = Report(loop.name)
-    initial_checks(loop, report)
-    if not report.feasible:
-        row["refused"] = _first_error(report)
+    if refused:
+        row["refused"] = refused
         return row
     try:
         res = simulate(loop, cfg.sweep.duration_s)
@@ -136,13 +105,6 @@ def run_draw(task: SweepTask, seed: int) -> dict[str, Any]:
 # ------------------------------------------------------------------------------------
 # engines
 # ------------------------------------------------------------------------------------
-def _init_worker() -> None:
-    # workers must not print a traceback at Ctrl-C: the client reports the interruption
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 class LocalEngine:
     """``--workers`` processes of this machine, at most ``2 x workers`` runs in flight."""
 
@@ -155,7 +117,7 @@ class LocalEngine:
             for seed in seeds:
                 yield run_draw(task, seed)
             return
-        with ProcessPoolExecutor(max_workers=self.workers, initializer=_init_worker) as pool:
+        with ProcessPoolExecutor(max_workers=self.workers, initializer=worker_init) as pool:
             it = iter(seeds)
             flight: set[Future[dict[str, Any]]] = set()
             for seed in it:

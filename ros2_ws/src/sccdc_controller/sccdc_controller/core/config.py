@@ -21,6 +21,7 @@ last-wins would silently drop the first value).
 from __future__ import annotations
 
 import difflib
+import json
 import math
 import re
 from collections.abc import Callable, Mapping, Sequence
@@ -42,6 +43,7 @@ Engine = Literal["model", "mujoco"]
 StateInterface = Literal["sccdc", "joint_state"]
 CommandInterface = Literal["sccdc", "float64_multi_array"]
 JointField = Literal["position", "velocity", "effort"]
+AppliedSource = Literal["command", "effort"]
 Kind = Literal["double", "integer", "string", "bool", "double_array", "string_array"]
 
 LAWS: tuple[LawName, ...] = get_args(LawName)
@@ -135,7 +137,42 @@ SCHEMA: tuple[Param, ...] = (
           description="seed of the measurement noise"),
     Param(name="plant.engine", kind="string", choices=get_args(Engine), default="model", read_only=True,
           description="the true plant: model = eq. (1) with plant.delta (RK4), mujoco = the MJCF model of "
-                      "mujoco.model stepped by MuJoCo"),
+                      "plant.mjcf stepped by MuJoCo (its joints mapped to x by interface.joints/fields/scale)"),
+    Param(name="plant.mjcf", kind="string", default="", read_only=True,
+          description="plant.engine mujoco: the MJCF model file, relative to the params file's folder; its "
+                      "option timestep must divide dt_s"),
+    Param(name="plant.actuator", kind="string", default="", read_only=True,
+          description="plant.engine mujoco: the motor actuator u drives (empty: the model's only actuator); its "
+                      "ctrlrange must be +-plant.u_max"),
+    Param(name="interface.state", kind="string", choices=get_args(StateInterface), default="sccdc", read_only=True,
+          description="where the ESO and the controller read the state: sccdc = plant/state (sccdc_msgs/PlantState), "
+                      "joint_state = joint_states (sensor_msgs/JointState, as ros2_control's joint_state_broadcaster "
+                      "publishes), mapped by interface.joints/fields/scale"),
+    Param(name="interface.command", kind="string", choices=get_args(CommandInterface), default="sccdc",
+          read_only=True,
+          description="where the controller sends u: sccdc = controller/command (sccdc_msgs/ControlCommand), "
+                      "float64_multi_array = effort_controller/commands (std_msgs/Float64MultiArray, a forward "
+                      "command controller's input)"),
+    Param(name="interface.joints", kind="string_array", length="n", derived=lambda p: ("",) * int(p["plant.order"]),
+          read_only=True, description="joint_state interface and mujoco engine: the joint each x_i is a field of"),
+    Param(name="interface.fields", kind="string_array", length="n", choices=get_args(JointField),
+          derived=lambda p: ("position",) * int(p["plant.order"]), read_only=True,
+          description="the JointState field each x_i is: position, velocity or effort of its joint"),
+    Param(name="interface.scale", kind="double_array", lo=0.0, hi=1e9, lo_open=True, length="n",
+          derived=lambda p: (1.0,) * int(p["plant.order"]), read_only=True,
+          description="x_i = scale_i * field (e.g. a gear ratio, or rad -> deg); the field is x_i / scale_i"),
+    Param(name="interface.applied", kind="string", choices=get_args(AppliedSource), default="command",
+          read_only=True,
+          description="joint_state interface: the input the ESO assumes applied, command = our own last command "
+                      "through the actuator model (plant.u_max, plant.du_max), effort = the effort the plant reports "
+                      "for interface.effort_joint"),
+    Param(name="interface.effort_joint", kind="string", default="", read_only=True,
+          description="interface.applied effort: the joint whose JointState effort is the applied u"),
+    Param(name="interface.command_size", kind="integer", lo=1, hi=1024, default=1, read_only=True,
+          description="float64_multi_array: values per command (the forward controller's joints); u goes to "
+                      "interface.command_index, 0 to the others"),
+    Param(name="interface.command_index", kind="integer", lo=0, hi=1023, default=0, read_only=True,
+          description="float64_multi_array: the index of u in the command's data"),
     Param(name="reference.x1d", kind="string", required=True, read_only=True, expression=True,
           description="desired output trajectory x1d(t), an expression in t"),
     Param(name="reference.fade_s", kind="double", lo=0.0, hi=1e6, default=0.0, read_only=True,
@@ -212,6 +249,10 @@ SCHEMA: tuple[Param, ...] = (
           description="sweep: lower bound of the initial disturbance-estimate error"),
     Param(name="sweep.xe0_hi", kind="double_array", lo=-1e9, hi=1e9, length="n", derived=_zeros,
           description="sweep: upper bound of the initial disturbance-estimate error"),
+    Param(name="sweep.mass_scale", kind="double_array", lo=0.0, hi=100.0, lo_open=True, length=2,
+          default=(1.0, 1.0),
+          description="sweep, plant.engine mujoco: [lo, hi] of the factor every body's mass and inertia of the "
+                      "MJCF is drawn with (the truth's mismatch; the controller keeps its nominal model)"),
     Param(name="supervisor.enabled", kind="bool", default=False,
           description="a safety supervisor runs: plant and controller honour its stop (from exactly one "
                       "publisher), and in lockstep it subscribes to the plant state"),
@@ -521,7 +562,40 @@ def validate(raw: Mapping[str, Any], source: str = "<config>") -> dict[str, Any]
                 raise ConfigError(f"{name[:200]}: {short!r} is not a plant constant (plant.constants.{short[:64]} "
                                   "is not set); a sweep draws only constants the plant has")
             out[name] = check_value(SWEEP_CONSTANT_PARAM, name, value, n)
+    _check_interface(out, source)
     return out
+
+
+def _check_interface(p: Mapping[str, Any], source: str) -> None:
+    """What the interfaces and the MuJoCo engine need of one another (each error names its parameter)."""
+    joints = p["interface.joints"]
+    mapped = p["interface.state"] == "joint_state" or p["plant.engine"] == "mujoco"
+    if mapped:
+        why = "interface.state is joint_state" if p["interface.state"] == "joint_state" else "plant.engine is mujoco"
+        for i, name in enumerate(joints):
+            if not name.strip():
+                raise ConfigError(f"{source}: interface.joints[{i}] is empty, but {why}: name the joint x{i + 1} is "
+                                  f"the {p['interface.fields'][i]} of (one joint name per state, {len(joints)} in all)")
+            if len(name) > 256:
+                raise ConfigError(f"{source}: interface.joints[{i}] is {len(name)} characters long; at most 256")
+    if p["interface.command_index"] >= p["interface.command_size"]:
+        raise ConfigError(f"{source}: interface.command_index = {p['interface.command_index']} is not below "
+                          f"interface.command_size = {p['interface.command_size']} (valid: 0 to "
+                          f"{p['interface.command_size'] - 1})")
+    if p["interface.applied"] == "effort":
+        if p["interface.state"] != "joint_state":
+            raise ConfigError(f"{source}: interface.applied = 'effort' reads the applied input from a JointState; "
+                              "it needs interface.state = 'joint_state'")
+        if not p["interface.effort_joint"].strip():
+            raise ConfigError(f"{source}: interface.applied = 'effort' needs interface.effort_joint, the joint whose "
+                              "effort is the applied u")
+    if p["plant.engine"] == "mujoco":
+        if not p["plant.mjcf"].strip():
+            raise ConfigError(f"{source}: plant.engine = 'mujoco' needs plant.mjcf, the MJCF model file")
+        bad = [i for i, f in enumerate(p["interface.fields"]) if f == "effort"]
+        if bad:
+            raise ConfigError(f"{source}: interface.fields[{bad[0]}] = 'effort': the MuJoCo engine's states are "
+                              "joint positions and velocities (valid: position, velocity)")
 
 
 # ------------------------------------------------------------------------------------
@@ -542,6 +616,8 @@ class PlantView:
     noise_std: tuple[float, ...]
     noise_seed: int
     engine: Engine
+    mjcf: str
+    actuator: str
     constants: Mapping[str, float]
 
     @property
@@ -623,7 +699,21 @@ class SweepView:
     x0_hi: tuple[float, ...]
     xe0_lo: tuple[float, ...]
     xe0_hi: tuple[float, ...]
+    mass_scale: tuple[float, ...]
     constants: Mapping[str, tuple[float, float]]
+
+
+@dataclass(frozen=True)
+class InterfaceView:
+    state: StateInterface
+    command: CommandInterface
+    joints: tuple[str, ...]
+    fields: tuple[JointField, ...]
+    scale: tuple[float, ...]
+    applied: AppliedSource
+    effort_joint: str
+    command_size: int
+    command_index: int
 
 
 @dataclass(frozen=True)
@@ -675,7 +765,7 @@ VIEWS: dict[str, str] = {
     "plant": "plant", "reference": "reference", "eso": "eso", "controller": "controller", "sccdc": "sccdc",
     "fnrcdc": "fnrcdc", "flc": "flc", "rfc": "rfc", "pi": "pi", "timing": "timing", "lockstep": "lockstep",
     "bag": "bag", "report": "report", "sweep": "sweep", "supervisor": "supervisor", "watchdog": "watchdog",
-    "input_gate": "input_gate", "sources": "sources", "diagnostics": "diagnostics",
+    "input_gate": "input_gate", "sources": "sources", "diagnostics": "diagnostics", "interface": "interface",
 }
 
 
@@ -706,6 +796,7 @@ class Config:
     input_gate: InputGateView = field(init=False, repr=False)
     sources: SourcesView = field(init=False, repr=False)
     diagnostics: DiagnosticsView = field(init=False, repr=False)
+    interface: InterfaceView = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         p = self.params
@@ -725,7 +816,8 @@ class Config:
         simple = {"reference": ReferenceView, "eso": EsoView, "controller": ControllerView, "sccdc": SccdcGains,
                   "fnrcdc": FeedbackGains, "flc": FeedbackGains, "rfc": FeedbackGains, "pi": PiGains,
                   "timing": TimingView, "lockstep": LockstepView, "bag": BagView, "report": ReportView,
-                  "supervisor": SupervisorView, "input_gate": InputGateView, "sources": SourcesView}
+                  "supervisor": SupervisorView, "input_gate": InputGateView, "sources": SourcesView,
+                  "interface": InterfaceView}
         for attr, cls in simple.items():
             views[attr] = _view(cast(type[Any], cls), p, VIEWS[attr])
         for attr, view in views.items():
@@ -794,3 +886,91 @@ def from_text(text: str, where: str, sets: Sequence[str] = ()) -> Config:
         name, value = parse_override(item)
         raw[name] = value
     return make(raw, where, sets)
+
+
+# ------------------------------------------------------------------------------------
+# writing values back into a params file, every other line kept
+# ------------------------------------------------------------------------------------
+_KEY_LINE = re.compile(r"^(?P<indent>\s*)(?P<key>[^\s#:][^:#]*?):(?P<rest>.*)$")
+
+
+def _yaml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_yaml_value(v) for v in value) + "]"
+    raise ConfigError(f"cannot write {value!r:.100} into a params file")
+
+
+def rewrite_params_text(text: str, values: Mapping[str, Any], where: str = "<params>") -> str:
+    """``text`` with each dotted parameter of ``values`` set, comments and other lines kept.
+
+    A parameter on a line of its own gets its value replaced there (the line's comment
+    stays); one the file lacks is inserted into the first node block, under the deepest
+    mapping of its path that exists. The result is read back and must give ``values``.
+    """
+    lines = text.splitlines()
+    stack: list[tuple[int, str]] = []  # (indent, key) of the enclosing mappings
+    where_is: dict[str, int] = {}  # dotted path of a mapping or parameter -> its line
+    ends: dict[str, int] = {}  # dotted path of a mapping -> its last line
+    first_block = None
+    for i, line in enumerate(lines):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        m = _KEY_LINE.match(line)
+        if m is None:
+            continue
+        indent = len(m.group("indent"))
+        while stack and stack[-1][0] >= indent:
+            stack.pop()
+        stack.append((indent, m.group("key").strip()))
+        if len(stack) >= 2 and stack[1][1] == "ros__parameters":
+            if first_block is None:
+                first_block = stack[0][1]
+            if stack[0][1] == first_block and len(stack) > 2:
+                dotted = ".".join(k for _, k in stack[2:])
+                where_is.setdefault(dotted, i)
+                for depth in range(3, len(stack) + 1):
+                    ends[".".join(k for _, k in stack[2:depth])] = i
+        if len(stack) == 2 and stack[1][1] == "ros__parameters" and stack[0][1] == first_block:
+            where_is.setdefault("", i)
+            ends.setdefault("", i)
+        if first_block is not None and stack[0][1] == first_block:
+            ends[""] = i
+    if first_block is None:
+        raise ConfigError(f"{where}: no node block with ros__parameters to write into")
+    out = list(lines)
+    inserts: dict[int, list[str]] = {}
+    for name, value in values.items():
+        declaration(name)
+        line_no = where_is.get(name)
+        if line_no is not None:
+            m = _KEY_LINE.match(out[line_no])
+            assert m is not None
+            rest = m.group("rest")
+            comment = rest[rest.index("#"):] if "#" in rest and not rest.strip().startswith(("'", '"')) else ""
+            out[line_no] = (f"{m.group('indent')}{m.group('key')}: {_yaml_value(value)}"
+                            + (f"  {comment}" if comment else ""))
+            continue
+        parts = name.split(".")
+        depth = max(d for d in range(len(parts)) if ".".join(parts[:d]) in where_is or d == 0)
+        parent = ".".join(parts[:depth])
+        at = ends[parent] if parent in ends else where_is[""]
+        base = len(lines[where_is[parent]]) - len(lines[where_is[parent]].lstrip()) + 2
+        new = [" " * (base + 2 * j) + f"{key}:" for j, key in enumerate(parts[depth:-1])]
+        new.append(" " * (base + 2 * (len(parts) - depth - 1)) + f"{parts[-1]}: {_yaml_value(value)}")
+        inserts.setdefault(at, []).extend(new)
+    for at in sorted(inserts, reverse=True):
+        out[at + 1:at + 1] = inserts[at]
+    result = "\n".join(out) + "\n"
+    back = parse_params_text(result, where)
+    for name, value in values.items():
+        got = back.get(name)
+        want = list(value) if isinstance(value, tuple) else value
+        if (list(got) if isinstance(got, tuple) else got) != want:
+            raise ConfigError(f"{where}: writing {name} = {value!r:.100} did not read back ({got!r:.100})")
+    return result

@@ -222,7 +222,8 @@ def static_checks(loop: Loop, report: Report, duration_s: float) -> None:
                    "constraint on x1, so no L1 > 0 satisfies Assumption 2; scale reference.x1d below k_c1")
     elif law.barriers is not None:
         L1 = law.barriers[0]
-        if rho0 <= kc1 - L1:
+        # a few ulps of slack: L1 = k_c1 - rho0 is what eq. (8) prescribes, and 1 - 0.8 < 0.2
+        if rho0 <= kc1 - L1 + 4 * math.ulp(kc1):
             report.add("ok", "Assumption 2", f"rho0 = max|x1d| = {_g(rho0)} <= k_c1 - L1 = {_g(kc1 - L1)} ({scope})")
         else:
             report.add("error", "Assumption 2",

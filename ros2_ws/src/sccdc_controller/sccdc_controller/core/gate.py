@@ -70,6 +70,10 @@ class InputGate:
     def restore(self, snap: tuple[int | None, int | None, tuple[tuple[float, ...], ...] | None]) -> None:
         self.last_seq, self.last_stamp_ns, self.last_content = snap
 
+    def reject(self, reason: str, detail: str) -> Verdict:
+        """Count a message refused before its fields could be read (an unreadable JointState)."""
+        return self._reject(reason, detail)
+
     def _reject(self, reason: str, detail: str) -> Verdict:
         self.counters.rejected[reason] = self.counters.rejected.get(reason, 0) + 1
         self.last_reason = f"{self.stream}: {detail}"

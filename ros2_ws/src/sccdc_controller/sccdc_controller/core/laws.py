@@ -176,6 +176,14 @@ class Derivation:
         flat = [node for step in self.terms for node in step]
         return compile_function(self.graph, (*flat, *extra), self.arg_groups, name=f"{self.law}_terms")
 
+    def compile_error(self, i: int) -> Callable[..., tuple[float, ...]]:
+        """``(z_i,)`` alone as a function of the law's arguments, no barrier checked.
+
+        ``z_i`` depends on ``L_1..L_{i-1}`` only; the tuner places the barriers in order
+        with it (:func:`.tuning.place_barriers`), before the later ones have values.
+        """
+        return compile_function(self.graph, (self.outputs[i],), self.arg_groups, name=f"{self.law}_z{i}")
+
     def node_count(self) -> int:
         return self.graph.count(self.outputs)
 
@@ -373,6 +381,7 @@ class BacksteppingLaw:
         self.barriers, self.blf_weights = _barriers(cfg, spec.blf)
         self._terms_fn: Callable[..., tuple[float, ...]] | None = None
         self._du_fn: Callable[..., tuple[float, ...]] | None = None
+        self._z_fns: dict[int, Callable[..., tuple[float, ...]]] = {}
 
     def param_vector(self, cfg: Config) -> tuple[float, ...]:
         return tuple(src.value(cfg.params) for src in self.derivation.sources)
@@ -395,6 +404,13 @@ class BacksteppingLaw:
 
     def apply(self, update: GainUpdate) -> None:
         self.params, self.barriers, self.blf_weights = update.params, update.barriers, update.blf_weights
+
+    def error(self, i: int, params: Sequence[float], t_s: float, x: Sequence[float], q: Sequence[float]) -> float:
+        """``z_i`` with the parameter vector ``params``, its barriers not checked (see compile_error)."""
+        fn = self._z_fns.get(i)
+        if fn is None:
+            fn = self._z_fns[i] = self.derivation.compile_error(i)
+        return fn((t_s,), x, q, tuple(params))[0]
 
     def terms(self, t_s: float, x: Sequence[float], q: Sequence[float]) -> list[dict[str, float]] | None:
         """Every ``alpha_i`` (``alpha_n = u``) broken into :data:`U_TERMS` at one sample."""

@@ -21,12 +21,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 
 from .config import Config
 from .errors import ConfigError
+from .interfaces import JointMap
 from .model import PlantFunctions, PlantModel, State, build_plant, compile_plant, rk4_step
 
 
@@ -134,11 +136,14 @@ class SampledPlant:
     """The plant of one run: true state, applied input, measurement, sample counter ``k``."""
 
     def __init__(self, truth: TruePlant, actuator: Actuator, noise: MeasurementNoise, x0: State,
-                 dt_s: float) -> None:
+                 dt_s: float, joint_map: JointMap | None = None) -> None:
         self.truth = truth
         self.actuator = actuator
         self.noise = noise
         self.dt_s = dt_s
+        # read through a JointState, x arrives as scale * (x / scale): the offline loop sees
+        # exactly what the nodes read, to the bit
+        self.joint_map = joint_map
         self.k = 0
         self.u_applied = 0.0
         self.saturated = False
@@ -147,9 +152,10 @@ class SampledPlant:
         self.x = self._measure()
 
     def _measure(self) -> State:
-        if not self.noise.active:
-            return self.x_true
-        return tuple(a + b for a, b in zip(self.x_true, self.noise.sample(), strict=True))
+        # x_raw: the measurement before a JointState's round trip (what a plant publishes, / scale)
+        x = self.x_raw = self.x_true if not self.noise.active else tuple(
+            a + b for a, b in zip(self.x_true, self.noise.sample(), strict=True))
+        return x if self.joint_map is None else self.joint_map.round_trip(x)
 
     @property
     def t_s(self) -> float:
@@ -170,16 +176,29 @@ class SampledPlant:
         return self.truth.disturbance(self.k * self.dt_s)
 
 
-def truth_of(cfg: Config, runtime: PlantRuntime, constants: State | None = None) -> TruePlant:
-    """The true plant of ``cfg``: the model with the true constants, or the MuJoCo model."""
+def truth_of(cfg: Config, runtime: PlantRuntime, constants: State | None = None, mass_scale: float = 1.0,
+             mjcf_dir: Path | None = None) -> TruePlant:
+    """The true plant of ``cfg``: the model with the true constants, or the MuJoCo model.
+
+    ``mass_scale``: the MuJoCo truth's mass mismatch; ``mjcf_dir``: what a relative
+    ``plant.mjcf`` is relative to (default: the params file's folder).
+    """
+    rt = runtime if constants is None else runtime.with_constants(constants)
     if cfg.plant.engine == "mujoco":
-        raise ConfigError("plant.engine = 'mujoco' is not available in this build")
-    return ModelPlant(runtime if constants is None else runtime.with_constants(constants))
+        from .mujoco_plant import MujocoPlant, resolve_mjcf
+
+        return MujocoPlant(cfg, rt, resolve_mjcf(cfg, mjcf_dir), mass_scale)
+    if mass_scale != 1.0:
+        raise ConfigError("a mass scale needs plant.engine = 'mujoco' (the model engine's masses are its constants: "
+                          "draw those with sweep.constants)")
+    return ModelPlant(rt)
 
 
 def sampled_plant(cfg: Config, runtime: PlantRuntime, constants: State | None = None,
-                  x0: State | None = None) -> SampledPlant:
+                  x0: State | None = None, mass_scale: float = 1.0, mjcf_dir: Path | None = None) -> SampledPlant:
     """The sampled plant of a run of ``cfg`` (``constants``: the true plant's, when mismatched)."""
-    return SampledPlant(truth_of(cfg, runtime, constants), Actuator(cfg.plant.u_max, cfg.plant.du_max, cfg.dt_s),
+    joint_map = JointMap.from_config(cfg) if cfg.interface.state == "joint_state" else None
+    return SampledPlant(truth_of(cfg, runtime, constants, mass_scale, mjcf_dir),
+                        Actuator(cfg.plant.u_max, cfg.plant.du_max, cfg.dt_s),
                         MeasurementNoise(cfg.plant.noise_std, cfg.plant.noise_seed),
-                        cfg.plant.x0 if x0 is None else x0, cfg.dt_s)
+                        cfg.plant.x0 if x0 is None else x0, cfg.dt_s, joint_map)

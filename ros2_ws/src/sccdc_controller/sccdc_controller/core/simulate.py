@@ -56,6 +56,8 @@ class Loop:
     truth_constants: State | None = None
     #: the initial state of this run when it is not the config's (a sweep's draw)
     x0_run: State | None = None
+    #: the MuJoCo truth's mass factor of this run (a sweep's draw of sweep.mass_scale)
+    mass_scale: float = 1.0
 
     @property
     def name(self) -> LawName:
@@ -80,11 +82,12 @@ class Loop:
 
     def sampled_plant(self) -> SampledPlant:
         """A fresh true plant for a run, at ``plant.x0``."""
-        return sampled_plant(self.cfg, self.runtime, self.truth_constants, self.x0)
+        return sampled_plant(self.cfg, self.runtime, self.truth_constants, self.x0, self.mass_scale)
 
-    def for_run(self, x0: State, q0: State, truth_constants: State | None) -> Loop:
+    def for_run(self, x0: State, q0: State, truth_constants: State | None, mass_scale: float = 1.0) -> Loop:
         """The same compiled loop from another initial state and observer state, with another truth."""
-        return replace(self, observers=replace(self.observers, q0=q0), x0_run=x0, truth_constants=truth_constants)
+        return replace(self, observers=replace(self.observers, q0=q0), x0_run=x0, truth_constants=truth_constants,
+                       mass_scale=mass_scale)
 
 
 def build_loop(cfg: Config, law: LawName | None = None, use_cache: bool = True,
@@ -199,14 +202,17 @@ class _Chunks:
 
 def simulate(loop: Loop, duration_s: float | None = None, progress: Callable[[float], None] | None = None,
              *, max_samples: int = DEFAULT_MAX_SAMPLES, max_steps: int = DEFAULT_MAX_STEPS,
-             stop_at_violation: bool = False) -> SimResult:
+             stop_at_violation: bool = False, stop_u_above: float | None = None,
+             stop_steady_above: float | None = None) -> SimResult:
     """Run the closed loop for ``duration_s`` (default ``duration_s`` of the config).
 
     A barrier crossing ends the run and is reported in the result, as does a state
     beyond ``DIVERGED_FACTOR`` times its constraint (diverged) and, with
-    ``stop_at_violation``, the first sample outside a constraint (what the tuner needs
-    to know, cheaply); a non-finite input or state raises :class:`SimulationError`
-    naming the time.
+    ``stop_at_violation``, the first sample outside a constraint, and with
+    ``stop_u_above`` the first command beyond it (what the tuner needs to know, cheaply),
+    and with ``stop_steady_above`` a steady tracking error beyond it (seen a chunk of
+    samples at a time: the steady max only grows, so the run cannot end below it);
+    a non-finite input or state raises :class:`SimulationError` naming the time.
     """
     cfg = loop.cfg
     dt = cfg.dt_s
@@ -233,6 +239,7 @@ def simulate(loop: Loop, duration_s: float | None = None, progress: Callable[[fl
     stopped: str | None = None
     report_every = max(1, steps // 100)
     actuator = plant.actuator
+    u_stop = stop_u_above
     start = time.perf_counter()
     k = 0
     for k in range(steps + 1):
@@ -248,6 +255,10 @@ def simulate(loop: Loop, duration_s: float | None = None, progress: Callable[[fl
         u = out[0]
         if not _finite(u):
             raise SimulationError(f"{law.name}: non-finite input u = {u!r} at t = {t:.6g} s, x = {x}")
+        if u_stop is not None and not -u_stop <= u <= u_stop:
+            append((t, *plant.x_true, *x, *q, *out, actuator.apply(u, plant.u_applied)))
+            stopped = f"stopped at the first command beyond the limit: |u| = {abs(u):.6g} > {u_stop:g} at t = {t:.6g} s"
+            break
         xt = plant.x_true
         if k == steps:
             append((t, *xt, *x, *q, *out, actuator.apply(u, plant.u_applied)))
@@ -270,6 +281,11 @@ def simulate(loop: Loop, duration_s: float | None = None, progress: Callable[[fl
         q = eso_step(x, plant.x, (applied,), q, c)
         if len(rows) >= _CHUNK:
             chunks.flush(rows, last=False)
+            if stop_steady_above is not None:
+                e_max = metrics.e_steady_max.get(0)
+                if e_max is not None and e_max > stop_steady_above:
+                    stopped = f"stopped: steady |e| = {e_max:.6g} > {stop_steady_above:g} by t = {t:.6g} s"
+                    break
         if progress is not None and k % report_every == 0:
             progress(t)
     wall = time.perf_counter() - start

@@ -27,6 +27,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.event_handler import SubscriptionEventCallbacks
+from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantState
@@ -37,6 +38,7 @@ from ..core.gate import InputGate, Verdict, stop_verdict
 from ..core.simulate import build_loop
 from ..core.watchdog import Mode, Watchdog, WatchdogParams
 from . import common, topics
+from .joints import CommandSink, JointStateReader
 
 
 class ControllerNode(common.StackNode):
@@ -61,7 +63,8 @@ class ControllerNode(common.StackNode):
         self.state_gate = common.state_gate(cfg)
         self.est_gate = InputGate("eso/estimate", {"q": (len(loop.observers.q0),), "xe_hat": (self.n,)},
                                   cfg.input_gate.max_abs)
-        self.cmd_pub = self.create_publisher(ControlCommand, topics.COMMAND, common.STACK_QOS)
+        self.sink = CommandSink(self, cfg)
+        self.cmd_pub = self.sink.pub
         self.status_pub = self.create_publisher(ConstraintStatus, topics.STATUS, common.STACK_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.STACK_QOS)
         self.episodes_told = 0
@@ -71,8 +74,13 @@ class ControllerNode(common.StackNode):
                 events[topic] = SubscriptionEventCallbacks(deadline=self._event(self.on_deadline, topic),
                                                            liveliness=self._event(self.on_liveliness, topic))
         qos = common.watched_qos(cfg)
-        self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, qos,
-                                                  event_callbacks=events.get(topics.STATE))
+        self.joint_reader = JointStateReader(cfg) if cfg.interface.state == "joint_state" else None
+        if self.joint_reader is not None:
+            self.state_sub = self.create_subscription(JointState, topics.JOINT_STATES, self.on_joint_state, qos,
+                                                      event_callbacks=events.get(topics.STATE))
+        else:
+            self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, qos,
+                                                      event_callbacks=events.get(topics.STATE))
         self.est_sub = self.create_subscription(EsoEstimate, topics.ESTIMATE, self.on_estimate, qos,
                                                 event_callbacks=events.get(topics.ESTIMATE))
         self.sources = common.SourceGate(self, cfg, {"state": self.state_sub, "estimate": self.est_sub})
@@ -113,6 +121,15 @@ class ControllerNode(common.StackNode):
         verdict = self.state_gate.check(msg.seq, common.stamp_ns(msg), common.state_fields(msg))
         self._take(verdict, msg, self.state_gate, "state")
 
+    def on_joint_state(self, msg: JointState) -> None:
+        assert self.joint_reader is not None
+        st = self.joint_reader.take(self, msg, self.state_gate)
+        if st is None:
+            return
+        # the applied input is the ESO's business; the controller's gate compares like with like
+        st.u_applied = 0.0
+        self.on_state(st)
+
     def on_estimate(self, msg: EsoEstimate) -> None:
         verdict = self.est_gate.check(msg.state_seq, common.stamp_ns(msg),
                                       {"q": tuple(msg.q), "xe_hat": tuple(msg.xe_hat)})
@@ -127,7 +144,7 @@ class ControllerNode(common.StackNode):
                 # a retransmitted sample: the same answer, unless a newer command (safe
                 # mode) went out since, which the receivers would see as reordered
                 if self.cached.seq == self.out_seq - 1:
-                    self.cmd_pub.publish(self.cached)
+                    self.sink.publish(self.cached)
             else:
                 # not answered yet (publishers were not matched when it first came): the
                 # re-send is the plant asking again, so try again; without this the loop
@@ -143,7 +160,12 @@ class ControllerNode(common.StackNode):
 
     def try_step(self) -> None:
         st, est = self.state, self.estimate
-        if st is None or est is None or st.seq != est.state_seq:
+        if st is None or est is None:
+            return
+        # a JointState has no sample number: each node counts its own in real time, so the
+        # estimate of a sample is the one with its stamp (the ESO copies the state's)
+        if (common.stamp_ns(st) != common.stamp_ns(est)) if self.joint_reader is not None else \
+                st.seq != est.state_seq:
             return
         seq = st.seq
         if self.last_seq is not None and seq <= self.last_seq:
@@ -176,7 +198,7 @@ class ControllerNode(common.StackNode):
         cmd.state_seq = seq
         cmd.u = answer.u
         self.cached = cmd
-        self.cmd_pub.publish(cmd)
+        self.sink.publish(cmd)
         self.publish_status(st, answer)
         self.out_seq += 1
         if answer.note:
@@ -245,7 +267,7 @@ class ControllerNode(common.StackNode):
         cmd.seq = self.out_seq
         cmd.state_seq = st.seq
         cmd.u = wd.safe_command()
-        self.cmd_pub.publish(cmd)
+        self.sink.publish(cmd)
         self.publish_status(st, Answer(Kind.SAFE, cmd.u, (), f"safe-{wd.p.safe_mode}"))
         self.out_seq += 1  # after the status: command and status of one answer share a seq
 

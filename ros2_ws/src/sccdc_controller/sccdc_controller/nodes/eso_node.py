@@ -15,17 +15,21 @@ samples, lockstep cannot) is counted and the observer is stepped across the gap
 from __future__ import annotations
 
 import time
+from typing import Any
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from sensor_msgs.msg import JointState
 
-from sccdc_msgs.msg import ControlCommand, EsoEstimate, PlantState
+from sccdc_msgs.msg import EsoEstimate, PlantState
 
 from ..core.config import Config
 from ..core.eso import build_observer_runtime, xe_hat_vector
 from ..core.gate import InputGate, Verdict
 from ..core.model import build_plant
+from ..core.plant import Actuator
 from . import common, topics
+from .joints import CommandSource, JointStateReader
 
 
 class EsoNode(common.StackNode):
@@ -42,12 +46,27 @@ class EsoNode(common.StackNode):
         self.cached: EsoEstimate | None = None
         self.counters = {"command_mismatch": 0, "observer_restarts": 0}
         self.state_gate = common.state_gate(self.cfg)
-        self.cmd_gate = InputGate("controller/command", {"u": (1,)}, self.cfg.input_gate.max_abs)
+        self.command_source = CommandSource(self.cfg)
+        self.cmd_gate = InputGate(self.command_source.topic, {"u": (1,)}, self.cfg.input_gate.max_abs)
         self.commands: dict[int, float] = {}
         self.pub = self.create_publisher(EsoEstimate, topics.ESTIMATE, common.watched_qos(self.cfg))
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.STACK_QOS)
-        self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, common.STACK_QOS)
-        self.cmd_sub = self.create_subscription(ControlCommand, topics.COMMAND, self.on_command, common.STACK_QOS)
+        self.joint_reader: JointStateReader | None = None
+        if self.cfg.interface.state == "joint_state":
+            self.joint_reader = JointStateReader(self.cfg)
+            self.state_sub = self.create_subscription(JointState, topics.JOINT_STATES, self.on_joint_state,
+                                                      common.STACK_QOS)
+        else:
+            self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, common.STACK_QOS)
+        self.cmd_sub = self.create_subscription(self.command_source.msg_type, self.command_source.topic,
+                                                self.on_command, common.STACK_QOS)
+        # joint_state with interface.applied command: the input the plant applied is our own
+        # last command through the actuator model (a JointState does not say it)
+        self.actuator = Actuator(self.cfg.plant.u_max, self.cfg.plant.du_max, self.cfg.dt_s)
+        self.applied: dict[int, float] = {}
+        self.waiting: PlantState | None = None
+        self.latest_command: tuple[int, float] | None = None
+        self.lockstep = self.cfg.timing.mode == "lockstep"
         self.sources = common.SourceGate(self, self.cfg, {"state": self.state_sub})
         # the command is watched, not used (the applied input comes with the state): a second
         # publisher of it is reported, and the commands it sends are not compared
@@ -74,14 +93,57 @@ class EsoNode(common.StackNode):
     def exit_code(self) -> int:
         return 1 if self.sources.check_.episodes or self.cmd_sources.check_.episodes else 0
 
-    def on_command(self, msg: ControlCommand) -> None:
+    def on_command(self, msg: Any) -> None:
         if not self.cmd_sources.trusted(time.monotonic()):
             return
-        if self.cmd_gate.check(msg.seq, common.stamp_ns(msg), {"u": (msg.u,)}) is not Verdict.NEW:
+        try:
+            seq, state_seq, stamp_ns, u = self.command_source.read(msg, self.last_seq or 0)
+        except ValueError as exc:
+            self.cmd_gate.reject("length", str(exc))
             return
-        self.commands[msg.state_seq] = msg.u
+        if self.cmd_gate.check(seq, stamp_ns, {"u": (u,)}) is not Verdict.NEW:
+            return
+        self.commands[state_seq] = u
+        self.latest_command = (state_seq, u)
         if len(self.commands) > 64:
             self.commands.pop(min(self.commands))
+        waiting = self.waiting
+        if waiting is not None and waiting.seq - 1 in self.commands:
+            self.waiting = None
+            self.on_joint_sample(waiting)
+
+    # -- joint_state interface ------------------------------------------------------------
+    def on_joint_state(self, msg: JointState) -> None:
+        assert self.joint_reader is not None
+        st = self.joint_reader.take(self, msg, self.state_gate)
+        if st is None:
+            return
+        if self.joint_reader.effort_joint:
+            self.on_state(st)
+        else:
+            self.on_joint_sample(st)
+
+    def on_joint_sample(self, st: PlantState) -> None:
+        """The applied input of a JointState sample, from our commands; then the usual estimate."""
+        k = st.seq
+        if k in self.applied:  # a retransmission: what it was then
+            st.u_applied = self.applied[k]
+            self.on_state(st)
+            return
+        if k > 0 and self.last_seq is not None:
+            prev = self.applied.get(k - 1, 0.0)
+            if self.lockstep:
+                u = self.commands.get(k - 1)
+                if u is None:  # the command that moved the plant here is still on its way
+                    self.waiting = st
+                    return
+            else:
+                u = self.latest_command[1] if self.latest_command is not None else prev
+            st.u_applied = self.actuator.apply(u, prev)
+        self.applied[k] = st.u_applied
+        if len(self.applied) > 64:
+            self.applied.pop(min(self.applied))
+        self.on_state(st)
 
     def on_state(self, msg: PlantState) -> None:
         if not self.match.check():

@@ -29,7 +29,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
 from rclpy.utilities import ok
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import String
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
 
 from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantState
 
@@ -41,6 +42,7 @@ from . import cdr, common, topics
 _CLASSES: dict[str, Any] = {
     topics.STATE: PlantState, topics.ESTIMATE: EsoEstimate, topics.COMMAND: ControlCommand,
     topics.STATUS: ConstraintStatus, topics.DIAGNOSTICS: DiagnosticArray, topics.CLOCK: Clock, topics.STOP: String,
+    topics.JOINT_STATES: JointState, topics.EFFORT_COMMANDS: Float64MultiArray,
 }
 _EMPTY_FAILURE = b"\x01\x00\x00\x00\x00"  # the CDR tail of a status whose failure string is empty
 
@@ -67,9 +69,11 @@ class RecorderNode(common.StackNode):
         self.conns: dict[str, Any] = {}
         self.split_index = -1
         self.split_start_ns = 0
-        self.audits = {t: SequenceAudit() for t in topics.LOOP}
-        self.counts = {t: 0 for t in topics.RECORDED}
-        self.answered: dict[str, int] = {t: -1 for t in topics.LOOP}
+        self.recorded = topics.recorded(cfg.interface.state, cfg.interface.command)
+        self.loop = topics.loop(cfg.interface.command)
+        self.audits = {t: SequenceAudit() for t in self.loop}
+        self.counts = {t: 0 for t in self.recorded}
+        self.answered: dict[str, int] = {t: -1 for t in self.loop}
         self.failure = ""
         self.stops: list[dict[str, Any]] = []
         self.untrusted: dict[str, dict[str, Any]] = {}
@@ -82,11 +86,12 @@ class RecorderNode(common.StackNode):
         self.started_wall = time.monotonic()
         self.path.mkdir(parents=True)
         self.subs: dict[str, Any] = {}
-        for topic in topics.RECORDED:
+        for topic in self.recorded:
             qos = common.STOP_QOS if topic == topics.STOP else common.STACK_QOS
             self.subs[topic] = self.create_subscription(_CLASSES[topic], topic, self._make_cb(topic), qos, raw=True)
         self.names = {t: sub.topic_name for t, sub in self.subs.items()}  # resolved: namespace and remaps
-        self.expected_publishers = {t: 1 for t in topics.LOOP}
+        self.expected_publishers = {t: 1 for t in self.recorded
+                                    if t not in (topics.DIAGNOSTICS, topics.CLOCK, topics.STOP)}
         if not self.realtime:
             self.expected_publishers[topics.CLOCK] = 1
         self.expected_publishers[topics.STOP] = 1 if cfg.supervisor.enabled else 0
@@ -106,7 +111,7 @@ class RecorderNode(common.StackNode):
         writer = self._writer_cls(self.path / f"{self.split_index:03d}", version=9, storage_plugin=self._plugin)
         writer.open()
         self.conns = {t: writer.add_connection(self.names[t], bags.TYPE_OF_TOPIC["/" + t], typestore=self.typestore)
-                      for t in topics.RECORDED}
+                      for t in self.recorded}
         self.writer = writer
 
     def _audit_source(self, topic: str) -> None:
@@ -180,7 +185,7 @@ class RecorderNode(common.StackNode):
         if self.failure:
             return self.answered[topics.STATUS] >= self.answered[topics.STATE] >= 0
         last = self.expect - 1
-        return all(self.answered[t] >= last for t in topics.LOOP)
+        return all(self.answered[t] >= last for t in self.loop)
 
     def drain(self, spin: Any, seconds: float = 0.3) -> None:
         """Keep recording what is still in flight (clock, diagnostics, a failure status) for a moment."""
@@ -195,7 +200,7 @@ class RecorderNode(common.StackNode):
         """Recorded against published per topic, from the publishers' sequence numbers."""
         doc_topics: dict[str, Any] = {}
         ok = True
-        for topic in topics.RECORDED:
+        for topic in self.recorded:
             entry: dict[str, Any] = {"recorded": self.counts[topic]}
             a = self.audits.get(topic)
             if a is not None:
