@@ -383,6 +383,9 @@ def test_missing_or_truncated_bag_files_give_a_clear_error_naming_the_file(tmp_p
             list(bags.messages(bag))
         assert "000" in str(err.value)
         (bag / "000" / "metadata.yaml").unlink()
+        with pytest.raises(bags.BagError, match=r"lists 000/000\S* but \S*000 has no metadata\.yaml"):
+            bags.info(bag)
+        (bag / "metadata.yaml").unlink()  # nor the top-level listing: nothing left to read
         with pytest.raises(bags.BagError, match="no rosbag2 split"):
             bags.info(bag)
 
@@ -722,6 +725,11 @@ def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_rea
         seqs += [int(m.seq) for t, _, m in bags.messages(d, ("/plant/state",)) if t == "/plant/state"]
     assert seqs == list(range(len(seqs)))
     assert len(seqs) % per_split == 0 or len(seqs) % per_split == 1  # closed splits end at a split boundary
+    # the top-level listing names exactly the closed splits, and the whole bag reads from it
+    listing = bags.read_metadata(bag / "metadata.yaml")["relative_file_paths"]
+    assert listing == [f"{d.name}/{d.name}.mcap" for d in closed]
+    from_top = [int(m.seq) for _, _, m in bags.messages(bag, ("/plant/state",))]
+    assert from_top == seqs
     figure("recorder_kill", None,
            f"recorder SIGKILL after {kill_after_s:g} s: {len(closed)} closed splits readable, {len(seqs)} samples "
           f"kept, lost at most the open split ({per_split} samples = {split_s:g} s)")
@@ -730,8 +738,16 @@ def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_rea
 def test_real_time_mode_paces_the_plant_by_the_wall_clock(tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     duration, dt = 0.3, 1e-3
+    before = time.time_ns()
     runner.run_stack(str(EXAMPLES / "example2.yaml"), "sccdc", duration, dt, bag,
                      ["timing.mode=realtime", f"dt_s={dt}"], composed=True, quiet=True)
+    after = time.time_ns()
+    # one time base, the receive time: the bag spans the run, no message sits at 0 (sim time)
+    meta = bags.read_metadata(bag / "metadata.yaml")
+    start, span = meta["starting_time"]["nanoseconds_since_epoch"], meta["duration"]["nanoseconds"]
+    assert before <= start and start + span <= after
+    assert 0.9 * duration * 1e9 <= span <= after - before
+    assert all(f["starting_time"]["nanoseconds_since_epoch"] >= before for f in meta["files"])
     audit = json.loads((bag / "recording.json").read_text())
     states = audit["topics"]["/plant/state"]
     assert states["recorded"] == states["published"] == round(duration / dt) + 1

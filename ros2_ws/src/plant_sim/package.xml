@@ -3,13 +3,17 @@
 <package format="3">
   <name>plant_sim</name>
   <version>0.1.0</version>
-  <description>Plant simulator node of the sccdc stack: integrates the configured strict-feedback plant with the core's model and integrator.</description>
+  <description>Plant simulator node of the sccdc stack: the configured plant (the model, or a MuJoCo model) stepped by the core's sampled plant.</description>
   <maintainer email="sccdc@example.invalid">sccdc developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sccdc_controller</exec_depend>
   <exec_depend>sccdc_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -4,6 +4,15 @@ from setuptools import find_packages, setup
 
 package_name = "sccdc_controller"
 
+
+def files(pattern: str) -> list[str]:
+    """Files the package installs; none found is an error, never a silently incomplete install."""
+    found = sorted(glob(pattern))
+    if not found:
+        raise SystemExit(f"setup.py: no files match {pattern!r} inside the package")
+    return found
+
+
 setup(
     name=package_name,
     version="0.1.0",
@@ -12,10 +21,12 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
-        # the example configs live at the repository root (one source of truth); installed
-        # here so a launch file on a full ROS 2 install finds them
-        ("share/" + package_name + "/config", glob("../../../config/*.yaml")),
+        ("share/" + package_name + "/launch", files("launch/*.launch.py")),
+        # the example configs and models live in the package (the repository's config/ is a
+        # link to them), so a copy of the package into another workspace installs them too
+        ("share/" + package_name + "/config", files("config/*.yaml")),
+        ("share/" + package_name + "/config/models", files("config/models/*.xml")),
+        ("share/" + package_name + "/config/dds", files("config/dds/*.xml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

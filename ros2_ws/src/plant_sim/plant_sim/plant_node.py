@@ -106,11 +106,15 @@ class PlantSimNode(common.StackNode):
     def now_ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)
 
+    def stamp_now(self, t_s: float) -> Time:
+        """One time base per run: sim time in lockstep, the wall clock in real time."""
+        return common.stamp_of_ns(self.now_ns()) if self.realtime else common.stamp(t_s)
+
     def publish_sample(self) -> PlantState:
         p = self.plant
         k = p.k
         t = k * self.dt_s
-        st = common.stamp_of_ns(self.now_ns()) if self.realtime else common.stamp(t)
+        st = self.stamp_now(t)
         if not self.realtime:
             self.clock_pub.publish(Clock(clock=st))
         msg = PlantState()
@@ -162,7 +166,7 @@ class PlantSimNode(common.StackNode):
                 self.get_logger().error(f"stopped at sample {self.plant.k} by {msg.data[:500]}")
         else:
             self.get_logger().error(f"stop on supervisor/stop {verdict}: {msg.data[:500]!r}")
-        self.publish_diagnostics(common.stamp(self.plant.t_s))
+        self.publish_diagnostics(self.stamp_now(self.plant.t_s))
 
     # -- lockstep -----------------------------------------------------------------------
     def on_lockstep_timer(self) -> None:

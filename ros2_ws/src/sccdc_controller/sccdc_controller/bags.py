@@ -4,10 +4,10 @@ A recording is one rosbag2 bag directory whose top-level ``metadata.yaml`` lists
 closed split by relative path, and each split is a complete bag of its own::
 
     BAG/metadata.yaml            every closed split: 000/000.mcap, 001/001.mcap, ...
-    BAG/000/metadata.yaml, BAG/000/000.mcap
+    BAG/000/metadata.yaml, BAG/000/000.mcap   (.db3 for sqlite3)
     BAG/001/...
     BAG/recording.json           written at the end: counts, sources, the sequence audit
-    BAG/run.json                 the config that produced it
+    BAG/run.json                 the config that produced it (:func:`run_description`)
 
 Splits bound what a killed recorder loses to the split being written. Bags written before
 the top-level listing existed (a directory of split directories) and single bags (a
@@ -259,6 +259,30 @@ def check_types(path: str | Path) -> dict[str, str]:
     return out
 
 
+def set_text(name: str, value: Any) -> str:
+    """``NAME=VALUE`` that ``--set`` parses back to ``value`` exactly (JSON is YAML flow)."""
+    return f"{name}={json.dumps(list(value) if isinstance(value, tuple) else value)}"
+
+
+def run_description(params_file: str, cfg: Any, ended: str, namespace: str = "/") -> dict[str, Any]:
+    """``run.json``: what produced a recording, so ``sccdc report`` rebuilds the same config.
+
+    ``config_text`` is the params file as written; ``sets`` every parameter the recording
+    node had that differs from it (the overrides of ``sccdc run`` or of a launch file),
+    so ``from_text(config_text, sets)`` is exactly the recording's config. The recorder
+    writes it whichever way the stack was started.
+    """
+    from .core import config as cfgmod
+
+    text = read_text_file(params_file, "params file") if params_file else ""
+    base = cfgmod.from_text(text, params_file).params if text else {}
+    sets = [set_text(k, v) for k, v in cfg.params.items()
+            if v is not None and base.get(k) != v and k not in ("bag.path", "lockstep.recorder")]
+    return {"config": params_file, "config_text": text, "sets": sets, "controller": cfg.controller.law,
+            "duration_s": cfg.duration_s, "dt_s": cfg.dt_s, "steps": cfg.steps, "ended": ended,
+            "namespace": namespace}
+
+
 def read_json(path: Path, what: str) -> dict[str, Any]:
     """A JSON document of a bag (``run.json``, ``recording.json``), bounded and checked."""
     try:
@@ -306,6 +330,17 @@ def _floats(v: Any) -> tuple[float, ...]:
 JOIN_WINDOW = 256
 
 
+def loop_names(path: str | Path) -> dict[str, str]:
+    """``{"/plant/state": "/r1/plant/state", ...}``: the loop topics as a namespaced stack recorded them."""
+    topics = connections(path)
+    state = [t for t in topics if t == "/plant/state" or t.endswith("/plant/state")]
+    if len(state) != 1:
+        raise BagError(f"{path}: {'no' if not state else 'more than one'} plant/state topic in the bag "
+                       f"({', '.join(state) or ', '.join(sorted(topics)) or 'no topics'})")
+    prefix = state[0][: -len("/plant/state")]
+    return {t: prefix + t for t in LOOP_TOPICS}
+
+
 def samples(path: str | Path, pending_limit: int = 100_000) -> Iterator[Sample]:
     """The loop's samples in sample order, each joined with its estimate, command and status.
 
@@ -316,6 +351,8 @@ def samples(path: str | Path, pending_limit: int = 100_000) -> Iterator[Sample]:
     older than the newest state, or at the end; an unanswered one (a real-time plant's
     sample the controller did not see) has ``answered`` False.
     """
+    names = loop_names(path)
+    canonical = {v: k for k, v in names.items()}
     pending: dict[int, Sample] = {}
     early: dict[str, dict[int, Any]] = {t: {} for t in LOOP_TOPICS[1:]}
     newest = -1
@@ -339,7 +376,8 @@ def samples(path: str | Path, pending_limit: int = 100_000) -> Iterator[Sample]:
     def complete(s: Sample) -> bool:
         return s.answered and bool(s.controller)
 
-    for topic, _, msg in messages(path, LOOP_TOPICS):
+    for name, _, msg in messages(path, tuple(names.values())):
+        topic = canonical[name]
         if topic == "/plant/state":
             seq = int(msg.seq)
             if seq in pending or seq <= last_yielded:

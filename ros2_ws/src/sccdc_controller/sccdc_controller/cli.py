@@ -183,7 +183,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     mode = "one process (--composed)" if args.composed else "3 node processes + recorder"
     print(f"sccdc run {args.config} --controller {law}: {cfg.duration_s:g} s, dt {cfg.dt_s:g} s, {mode}; bag {bag}")
     info = run_stack(args.config, law, cfg.duration_s, cfg.dt_s, bag, sets, args.composed,
-                     storage=args.storage, quiet=args.quiet, supervisor=args.supervisor)
+                     storage=args.storage, quiet=args.quiet, supervisor=args.supervisor, namespace=args.namespace)
     res = analysis.result_from_bag(loop, bag, info["wall_s"], run=info["run"])
     m = res.document(args.config, report.feasible)
     rec = info["recording"] or {}
@@ -441,6 +441,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="show only errors of the nodes")
     p.add_argument("--supervisor", action="store_true",
                    help="run the safety supervisor, which stops the plant at a constraint breach")
+    p.add_argument("--namespace", default="", help="run every node under this ROS namespace (e.g. /r1); "
+                                                   "stacks in different namespaces share a domain")
     budget(p)
     p.set_defaults(func=cmd_run)
     p = command("bag-info", "topics, counts (from the storage), duration and types of a bag; exit 1 on a mismatch")

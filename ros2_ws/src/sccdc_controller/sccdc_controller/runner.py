@@ -15,6 +15,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -25,8 +26,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from . import bags
 from .core import config as cfgmod
 from .core.errors import EXIT_BAD_RESULT, EXIT_SIGNAL_BASE, InputError, RunError, RunInterruptedError
+from .launching import as_ros_text, stack_overrides
 
 EXECUTABLES = {
     "recorder": ("sccdc_controller", "recorder_node"),
@@ -181,8 +184,8 @@ def _ros_value(name: str, value: Any) -> str:
     return str(value)
 
 
-def ros_args(config: str, sets: list[str], extra: dict[str, Any]) -> list[str]:
-    args = ["--ros-args", "--params-file", config]
+def ros_args(config: str, sets: list[str], extra: dict[str, Any], namespace: str = "") -> list[str]:
+    args = ["--ros-args", "--params-file", config, *(["-r", f"__ns:={namespace}"] if namespace else [])]
     for text in sets:
         name, value = cfgmod.parse_override(text)
         args += ["-p", f"{name}:={_ros_value(name, value)}"]
@@ -224,15 +227,24 @@ def _wait_for(main: Proc, stack: ProcessGroup, start: float, duration_s: float, 
 
 def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, sets: list[str],
               composed: bool, storage: str = "mcap", quiet: bool = False,
-              stall_s: float = 30.0, supervisor: bool = False) -> dict[str, Any]:
-    """Run the stack to the end of ``duration_s``; return wall time, exit codes, log tail."""
+              stall_s: float = 30.0, supervisor: bool = False, namespace: str = "") -> dict[str, Any]:
+    """Run the stack to the end of ``duration_s``; return wall time, exit codes, log tail.
+
+    ``namespace``: every node under it (``-r __ns:=NS``), the recorder included; two stacks
+    in two namespaces run side by side in one domain.
+    """
+    if namespace and not re.fullmatch(r"(/[A-Za-z][A-Za-z0-9_]*)+", namespace):
+        raise InputError(f"--namespace {namespace!r}: expected an absolute ROS namespace such as /r1 (letters, "
+                         "digits, underscores; each part starting with a letter)")
     if os.environ.get("ROS_SECURITY_ENABLE", "").lower() == "true":
         raise InputError("ROS_SECURITY_ENABLE=true, but these ROS 2 wheels have no DDS security "
                        "plugins (SROS2); refusing to run unsecured. Unset it to run without security.")
     steps = round(duration_s / dt_s)
-    common_extra: dict[str, Any] = {"controller.law": law, "duration_s": repr(duration_s),
-                                    "lockstep.recorder": "true",
-                                    "supervisor.enabled": "true" if supervisor else "false"}
+    # the launch file sets the very same (launching.stack_overrides)
+    typed, rec_typed = stack_overrides(config, law, bag, duration_s=duration_s, storage=storage,
+                                       supervisor=supervisor, sets=tuple(sets))
+    common_extra = {k: as_ros_text(v) for k, v in typed.items()}
+    rec_extra = {k: as_ros_text(v) for k, v in rec_typed.items()}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     if os.environ.get("SCCDC_DOMAIN_PER_RUN") == "1":
         # a domain of this run's own: a second run on this host (or a test) cannot cross-talk
@@ -243,10 +255,15 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     config_text = cfgmod.read_text_file(config, "params file")
 
     def describe(ended: str) -> dict[str, Any]:
-        # what produced the bag, so a report can rebuild the same nodes without the checkout
+        # the recorder writes run.json (bags.run_description), launched by us or by a launch
+        # file; written here only when it could not (killed before its close)
+        path = bag / "run.json"
+        if path.exists():
+            doc: dict[str, Any] = bags.read_json(path, "run description")
+            return doc
         doc = {"config": config, "config_text": config_text, "sets": sets, "controller": law,
-               "duration_s": duration_s, "dt_s": dt_s, "steps": steps, "composed": composed, "ended": ended}
-        (bag / "run.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+               "duration_s": duration_s, "dt_s": dt_s, "steps": steps, "ended": ended, "namespace": "/"}
+        path.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         return doc
 
     stack = ProcessGroup(quiet=quiet)
@@ -254,22 +271,18 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     with _signals_stop_the_stack():
         try:
             if composed:
-                extra = dict(common_extra, **{"bag.path": str(bag), "bag.expect_samples": steps + 1,
-                                              "bag.storage": storage})
                 flags = ["--supervisor"] if supervisor else []
                 main = stack.start("composed", [str(executable(*COMPOSED)), *flags,
-                                                *ros_args(config, sets, extra)], env)
+                                                *ros_args(config, sets, rec_extra, namespace)], env)
             else:
-                rec_extra = dict(common_extra, **{"bag.path": str(bag), "bag.expect_samples": steps + 1,
-                                                  "bag.storage": storage})
                 main = stack.start("recorder", [str(executable(*EXECUTABLES["recorder"])),
-                                                *ros_args(config, sets, rec_extra)], env)
+                                                *ros_args(config, sets, rec_extra, namespace)], env)
                 for name in ("eso", "controller", *(("supervisor",) if supervisor else ())):
                     exe = SUPERVISOR if name == "supervisor" else EXECUTABLES[name]
-                    argv = [str(executable(*exe)), *ros_args(config, sets, common_extra)]
+                    argv = [str(executable(*exe)), *ros_args(config, sets, common_extra, namespace)]
                     stack.start(name, argv, env)
                 stack.start("plant", [str(executable(*EXECUTABLES["plant"])),
-                                      *ros_args(config, sets, common_extra)], env)
+                                      *ros_args(config, sets, common_extra, namespace)], env)
             _wait_for(main, stack, start, duration_s, dt_s, stall_s)
             wall = time.monotonic() - start
             codes = stack.stop()

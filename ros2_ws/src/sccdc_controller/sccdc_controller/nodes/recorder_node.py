@@ -21,6 +21,7 @@ once an honoured stop is recorded.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -28,13 +29,14 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
 from rclpy.utilities import ok
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantState
 
-from .. import bags
+from .. import bags, bagwriter
 from ..core.errors import ConfigError
 from ..core.gate import SequenceAudit, stop_verdict
 from . import cdr, common, topics
@@ -57,18 +59,9 @@ class RecorderNode(common.StackNode):
         self.path = Path(path)
         if self.path.exists() or self.path.is_symlink():
             raise ConfigError(f"bag.path = {path!r} exists already; the recorder never overwrites")
-        from rosbags.rosbag2 import StoragePlugin, Writer
-
-        self._writer_cls = Writer
-        self._plugin = StoragePlugin.MCAP if cfg.bag.storage == "mcap" else StoragePlugin.SQLITE3
-        self.typestore = bags.writer_typestore()
         self.split_ns = round(cfg.bag.split_s * 1e9)
         self.expect = cfg.bag.expect_samples
         self.realtime = cfg.timing.mode == "realtime"
-        self.writer: Any = None
-        self.conns: dict[str, Any] = {}
-        self.split_index = -1
-        self.split_start_ns = 0
         self.recorded = topics.recorded(cfg.interface.state, cfg.interface.command)
         self.loop = topics.loop(cfg.interface.command)
         self.audits = {t: SequenceAudit() for t in self.loop}
@@ -78,6 +71,7 @@ class RecorderNode(common.StackNode):
         self.stops: list[dict[str, Any]] = []
         self.untrusted: dict[str, dict[str, Any]] = {}
         self.finished = False
+        self.completed = False
         self.draining = False
         self.last_t_s = 0.0
         self.wall_first: float | None = None
@@ -85,11 +79,16 @@ class RecorderNode(common.StackNode):
         self.last_report = time.monotonic()
         self.started_wall = time.monotonic()
         self.path.mkdir(parents=True)
+        self.recording: bagwriter.Recording | None = None
         self.subs: dict[str, Any] = {}
         for topic in self.recorded:
             qos = common.STOP_QOS if topic == topics.STOP else common.STACK_QOS
             self.subs[topic] = self.create_subscription(_CLASSES[topic], topic, self._make_cb(topic), qos, raw=True)
         self.names = {t: sub.topic_name for t, sub in self.subs.items()}  # resolved: namespace and remaps
+        self.recording = bagwriter.Recording(
+            self.path, cfg.bag.storage, self.split_ns,
+            [bagwriter.TopicSpec(self.names[t], bags.TYPE_OF_TOPIC["/" + t]) for t in self.recorded],
+            qos_of=self.offered_qos)
         self.expected_publishers = {t: 1 for t in self.recorded
                                     if t not in (topics.DIAGNOSTICS, topics.CLOCK, topics.STOP)}
         if not self.realtime:
@@ -103,16 +102,9 @@ class RecorderNode(common.StackNode):
             self.on_message(topic, data)
         return cb
 
-    def _open_split(self, stamp_ns: int) -> None:
-        if self.writer is not None:
-            self.writer.close()
-        self.split_index += 1
-        self.split_start_ns = stamp_ns - (stamp_ns % self.split_ns) if self.split_ns else stamp_ns
-        writer = self._writer_cls(self.path / f"{self.split_index:03d}", version=9, storage_plugin=self._plugin)
-        writer.open()
-        self.conns = {t: writer.add_connection(self.names[t], bags.TYPE_OF_TOPIC["/" + t], typestore=self.typestore)
-                      for t in self.recorded}
-        self.writer = writer
+    def offered_qos(self, name: str) -> list[Qos]:
+        """The QoS each publisher of ``name`` offers, as rosbag2 records it (for replay to offer the same)."""
+        return [_qos(info.qos_profile) for info in self.get_publishers_info_by_topic(name)]
 
     def _audit_source(self, topic: str) -> None:
         want = self.expected_publishers.get(topic)
@@ -155,10 +147,11 @@ class RecorderNode(common.StackNode):
                     self.failure = str(msg.failure)
         elif topic == topics.STOP:
             self.on_stop(data)
+        # one time base per bag: sim time in lockstep (a message's log time is its sample's time;
+        # /clock is recorded), the receive time in real time, as rosbag2 records
         log_ns = time.time_ns() if self.realtime else (stamp_ns if stamp_ns >= 0 else round(self.last_t_s * 1e9))
-        if self.writer is None or log_ns >= self.split_start_ns + self.split_ns:
-            self._open_split(log_ns)
-        self.writer.write(self.conns[topic], log_ns, data)
+        assert self.recording is not None
+        self.recording.write(self.names[topic], log_ns, data)
         self.counts[topic] += 1
         if topic == topics.STATE:
             self.last_t_s = stamp_ns / 1e9 if not self.realtime else self.last_t_s + self.cfg.dt_s
@@ -170,7 +163,7 @@ class RecorderNode(common.StackNode):
                 self.last_report = now
                 print(f"SCCDC_PROGRESS {self.last_t_s:.6f}", flush=True)
         if self.expect and not self.draining and self._complete():
-            self.finished = True
+            self.finished = self.completed = True
 
     def on_stop(self, data: bytes) -> None:
         msg = deserialize_message(data, String)
@@ -207,7 +200,8 @@ class RecorderNode(common.StackNode):
                 entry.update(published=a.published, missing=a.missing, duplicates=a.duplicates)
                 ok = ok and a.missing == 0
             doc_topics["/" + topic] = entry
-        return {"recorded_equals_published": ok, "topics": doc_topics, "splits": self.split_index + 1,
+        splits = self.recording.splits if self.recording is not None else 0
+        return {"recorded_equals_published": ok, "topics": doc_topics, "splits": splits,
                 "failure": self.failure or None, "storage": self.cfg.bag.storage,
                 "time_base": "system" if self.realtime else "sim",
                 "namespace": self.get_namespace(),
@@ -226,15 +220,30 @@ class RecorderNode(common.StackNode):
         return 1 if bad else 0
 
     def close(self) -> None:
-        if self.writer is not None:
-            self.writer.close()
-            self.writer = None
+        if self.recording is not None:
+            self.recording.close()
         doc = self.audit()
         (self.path / "recording.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        ended = ("stopped" if doc["stopped"] else "failed" if self.failure else
+                 "complete" if self.completed else "interrupted")
+        files = common.params_files(sys.argv)
+        run = bags.run_description(files[0] if files else "", self.cfg, ended, self.get_namespace())
+        (self.path / "run.json").write_text(json.dumps(run, indent=2) + "\n", encoding="utf-8")
         verdict = "recorded == published on every topic" if doc["recorded_equals_published"] else "MESSAGES MISSING"
         lines = [f"{t}: {e['recorded']} recorded" + (f" of {e['published']} published" if "published" in e else "")
                  for t, e in doc["topics"].items()]
         self.get_logger().info(f"bag closed ({doc['splits']} splits): {verdict}; " + "; ".join(lines))
+
+
+def _qos(q: Any) -> Qos:
+    """An rclpy QoS profile as rosbags' (rosbag2's) record of it."""
+    def t(d: Any) -> QosTime:
+        sec, nsec = divmod(int(d.nanoseconds), 1_000_000_000)
+        return QosTime(sec, nsec)
+
+    return Qos(QosHistory(int(q.history)), int(q.depth), QosReliability(int(q.reliability)),
+               QosDurability(int(q.durability)), t(q.deadline), t(q.lifespan), QosLiveliness(int(q.liveliness)),
+               t(q.liveliness_lease_duration), bool(q.avoid_ros_namespace_conventions))
 
 
 def main(args: list[str] | None = None) -> int:
