@@ -244,50 +244,33 @@ def ros_lockstep(cycles: int, repeats: int) -> dict[str, Any]:
     return dict(json.loads(out.read_text()))
 
 
-def realtime(cycles: int, dt_s: float = 1e-3) -> dict[str, Any]:
-    """Real time, three processes (Example 2, started on its reference).
+#: (label, processes, --compose, pinning and SCHED_FIFO) of the real-time cases
+PINNED = ["realtime.cpu_plant=0", "realtime.cpu_control=1", "realtime.cpu_recorder=0", "realtime.fifo_priority=50"]
 
-    Jitter: the plant's sample stamps (its wall clock at each tick) against ``dt_s``.
-    Latency and late commands: measured by the plant itself (``run complete`` line): from
-    taking sample k to receiving its command; a command that arrives after sample k+1
-    was taken is late (a missed deadline: the plant applies it a period late).
+
+def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool) -> dict[str, Any]:
+    """Real time (Example 2, started on its reference): the run's own ``realtime`` metrics.
+
+    Jitter, latency and late commands are the plant's books (its wall clock at each tick
+    and at each command's arrival; a command that arrives after sample k+1 was taken is
+    late: the plant applies it a period late); safe-mode entries from the statuses.
     """
-    import re
+    from sccdc_controller import analysis, runner
 
-    from sccdc_controller import bags, runner
-
-    print(f"5. real time at {1 / dt_s:g} Hz, three processes, {cycles} cycles", flush=True)
+    layout = " | ".join("+".join(g) for g in runner.process_groups(False, compose))
+    label = f"{1 / dt_s:g} Hz, {layout}{', pinned + SCHED_FIFO 50' if pinned else ''}"
+    print(f"5. real time: {label}, {cycles} cycles", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
-        sets = ["timing.mode=realtime", f"dt_s={dt_s}", "plant.x0=[0.0,1.5708,0.0]"]
-        info = runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", cycles * dt_s, dt_s, bag, sets,
-                                composed=False, quiet=True, stall_s=60.0)
-        stamps: dict[int, int] = {}
-        safe = 0
-        for topic, _ts, msg in bags.messages(bag, ("/plant/state", "/controller/status")):
-            if topic == "/plant/state":
-                stamps.setdefault(int(msg.seq), msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
-            elif str(msg.controller).startswith("safe"):
-                safe += 1
-    line = next(x for x in info["log"] if "run complete" in x and "[plant]" in x)
-    m = re.search(r"latency p50 ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+) ms over (\d+) commands; (\d+) commands late",
-                  line)
-    assert m, line
-    seqs = sorted(stamps)[1:]  # sample 0 is offered until the loop closes
-    t = np.array([stamps[s] for s in seqs], dtype=float) * 1e-9
-    jitter = np.abs(np.diff(t) - dt_s)
-    late = int(m.group(5))
-    seen = int(m.group(4))
-    row = {"dt_s": dt_s, "cycles": len(seqs),
-           "period_jitter_ms": {"p50": 1e3 * float(np.percentile(jitter, 50)),
-                                "p99": 1e3 * float(np.percentile(jitter, 99)), "max": 1e3 * float(jitter.max())},
-           "latency_ms": {"p50": float(m.group(1)), "p99": float(m.group(2)), "max": float(m.group(3))},
-           "commands_seen": seen, "missed_deadlines": late, "missed_per_1e5": late / max(1, seen) * 1e5,
-           "safe_mode_statuses": safe}
-    j, la = row["period_jitter_ms"], row["latency_ms"]
-    print(f"   period jitter p50 {j['p50']:.3f} / p99 {j['p99']:.3f} / max {j['max']:.2f} ms; latency "
-          f"p50 {la['p50']:.3f} / p99 {la['p99']:.3f} / max {la['max']:.2f} ms; late commands {late} "
-          f"({row['missed_per_1e5']:.0f} per 1e5); safe-mode statuses {safe}", flush=True)
+        sets = ["timing.mode=realtime", f"dt_s={dt_s}", "plant.x0=[0.0,1.5708,0.0]", *(PINNED if pinned else [])]
+        runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", cycles * dt_s, dt_s, bag, sets,
+                         composed=False, quiet=True, stall_s=60.0, compose=compose)
+        rt = analysis.realtime_section(bag, dt_s)
+    row = {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, **rt,
+           "late_per_1e5": (rt["late"] or 0) / max(1, rt["cycles"] or 1) * 1e5}
+    print(f"   jitter p50 {rt['jitter_p50_ms']:.3f} / p99 {rt['jitter_p99_ms']:.3f} ms; latency p50 "
+          f"{rt['latency_p50_ms']:.3f} / p99 {rt['latency_p99_ms']:.3f} ms; late {rt['late']} of {rt['cycles']}; "
+          f"safe-mode entries {rt['safe_mode_entries']}", flush=True)
     return row
 
 
@@ -354,10 +337,15 @@ def main() -> int:
         "derivation": lambda: derivation(range(2, 5) if args.quick else range(2, 7)),
         "offline": offline,
         "ros": lambda: ros_lockstep(1000 if args.quick else 3000, 1 if args.quick else 3),
-        # 1 kHz, 200 Hz (the rate of the fault-injection tests) and 100 Hz
-        "realtime": lambda: [realtime(2000 if args.quick else 20000, 1e-3),
-                             realtime(1000 if args.quick else 4000, 5e-3),
-                             realtime(500 if args.quick else 4000, 1e-2)],
+        # the targets: 1 kHz as a robot deploys (driver | control process | recorder), three
+        # processes at 500 Hz, each over 10^5 cycles; then the same without pinning, and 200 Hz
+        # (the rate of the fault-injection tests)
+        "realtime": lambda: [
+            realtime(5000 if args.quick else 100_000, 1e-3, ("eso", "controller"), True),
+            realtime(5000 if args.quick else 100_000, 2e-3, (), True),
+            realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), False),
+            realtime(2000 if args.quick else 20_000, 1e-3, (), False),
+            realtime(1000 if args.quick else 4000, 5e-3, (), False)],
         "sweep": lambda: sweep_scaling((1, 10) if args.quick else (1, 10, 100, 1000), 0.05),
         "profile": lambda: profile_composed(1000 if args.quick else 5000),
     }

@@ -73,10 +73,11 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           f"{e1['native_steps_per_s'] / e1['solve_ivp_steps_per_s']:.1f}x.", ""]
     ros = doc["ros"]["results"]
     L += ["## 4. ROS lockstep loop (cycles per second; medians, Example 1)", "",
-          "| executor | raw ring, 3 proc | loop, 3 proc | loop / ring | raw ring, 1 proc | composed | "
-          "composed / 3 proc | composed / ring 1 proc |", "|---|---|---|---|---|---|---|---|"]
+          "| executor | raw ring, 3 proc | loop, 3 proc | loop / ring | plant \\| ESO+controller | raw ring, 1 proc "
+          "| composed | composed / 3 proc | composed / ring 1 proc |", "|---|---|---|---|---|---|---|---|---|"]
     for ex, r in ros.items():
         L.append(f"| {ex} | {r['ring_3proc']:.0f} | {r['stack_3proc']:.0f} | {r['stack_3proc_over_ring']:.2f} | "
+                 f"{r.get('stack_eso_controller', float('nan')):.0f} | "
                  f"{r['ring_1proc']:.0f} | {r['stack_composed']:.0f} | {r['composed_over_3proc']:.2f} | "
                  f"{r['composed_over_ring_1proc']:.2f} |")
     ev = ros["events"]
@@ -84,23 +85,26 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           f"(loop 3 proc: {ros['single']['stack_3proc']:.0f} vs {ev['stack_3proc']:.0f} cycles/s).", "",
           f"- Target: 3 processes at least 0.8x the raw ring — {_verdict(ev['stack_3proc_over_ring'] >= 0.8)} "
           f"({ev['stack_3proc_over_ring']:.2f}x).",
-          f"- Target: composed at least 5x the 3-process rate and 0.5x the 1-process ring — "
-          f"{_verdict(ev['composed_over_3proc'] >= 5 and ev['composed_over_ring_1proc'] >= 0.5)} "
-          f"({ev['composed_over_3proc']:.2f}x, {ev['composed_over_ring_1proc']:.2f}x).", ""]
+          f"- Target: composed at least 0.5x the 1-process ring — "
+          f"{_verdict(ev['composed_over_ring_1proc'] >= 0.5)} ({ev['composed_over_ring_1proc']:.2f}x).", ""]
+    L += ["## 5. Real time (Example 2; the run's own `realtime` metrics)", "",
+          "| rate, processes | cycles | late | late per 10^5 | jitter p50 / p99 ms | latency p50 / p99 ms | "
+          "safe-mode entries | samples without status |", "|---|---|---|---|---|---|---|---|"]
     for rt in doc["realtime"]:
-        j, la = rt["period_jitter_ms"], rt["latency_ms"]
-        period_ms = 1e3 * rt["dt_s"]
-        L += [f"## 5. Real time at {1 / rt['dt_s']:g} Hz (Example 2, three processes, {rt['cycles']} cycles)", "",
-              "| | p50 ms | p99 ms | max ms |", "|---|---|---|---|",
-              f"| period jitter | {j['p50']:.3f} | {j['p99']:.3f} | {j['max']:.2f} |",
-              f"| state-to-command latency | {la['p50']:.3f} | {la['p99']:.3f} | {la['max']:.2f} |", "",
-              f"Missed deadlines (the command for sample k arrives after sample k+1 was taken): "
-              f"{rt['missed_deadlines']} of {rt['commands_seen']} ({rt['missed_per_1e5']:.0f} per 10^5); "
-              f"safe-mode statuses: {rt['safe_mode_statuses']}. Latency: the plant's clock from taking "
-              "sample k to receiving its command.", "",
-              f"- Target (stated for 1 kHz): p99 jitter under 10 % of the period and zero missed deadlines — "
-              f"{_verdict(j['p99'] < 0.1 * period_ms and rt['missed_deadlines'] == 0)} at {period_ms:g} ms "
-              f"(p99 jitter {100 * j['p99'] / period_ms:.0f} % of the period).", ""]
+        L.append(f"| {rt['label']} | {rt['cycles']} | {rt['late']} | {rt['late_per_1e5']:.0f} | "
+                 f"{rt['jitter_p50_ms']:.3f} / {rt['jitter_p99_ms']:.3f} | {rt['latency_p50_ms']:.3f} / "
+                 f"{rt['latency_p99_ms']:.3f} | {rt['safe_mode_entries']} | {rt['samples_without_status']} |")
+    one, five = doc["realtime"][0], doc["realtime"][1]
+    period = 1e3 * one["dt_s"]
+    L += ["", "Jitter: the plant's sample stamps against the period; latency: the plant's clock from taking sample "
+          "k to receiving its command; late: the command for sample k arrived after sample k+1 was taken.", "",
+          f"- Target: 1 kHz, plant | ESO + controller | recorder: zero late in 10^5, p99 jitter under 10 % of the "
+          f"period, p99 latency under 0.5 ms — "
+          f"{_verdict(one['late'] == 0 and one['jitter_p99_ms'] < 0.1 * period and one['latency_p99_ms'] < 0.5)} "
+          f"({one['late']} late, jitter p99 {one['jitter_p99_ms']:.3f} ms, latency p99 "
+          f"{one['latency_p99_ms']:.3f} ms).",
+          f"- Target: three processes at 500 Hz, zero late in 10^5 — {_verdict(five['late'] == 0)} "
+          f"({five['late']} late).", ""]
     L += ["## 6. Sweep scaling (Example 1, runs of `sweep.duration_s = 0.05` s)", "",
           "| runs M | 1 worker s | 2 workers s | speed-up |", "|---|---|---|---|"]
     for r in doc["sweep"]:

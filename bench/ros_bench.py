@@ -2,7 +2,7 @@
 
 Run: ``bin/sccdc-bench-ros``. For each executor, in one run: the raw three-hop ring
 (``bench/ring.py``) in three processes and in one, and the stack (``sccdc run`` on
-Example 1, 3 node processes + recorder, and ``--composed``). The stack's rate is its
+Example 1: 3 node processes + recorder, ``--compose eso,controller``, and ``--composed``). The stack's rate is its
 recorder's first-to-last-sample wall time (start-up excluded). Prints a table and writes
 ``docs/bench-ros.json``. Medians of ``--repeats`` runs.
 """
@@ -49,15 +49,18 @@ def ring(processes: int, cycles: int, executor: str) -> float:
     return float(out.split("RING ")[1])
 
 
-def stack(composed: bool, duration_s: float, executor: str) -> float:
+def stack(layout: str, duration_s: float, executor: str) -> float:
+    """``layout``: "" (a process per node), "composed", or nodes to compose ("eso,controller")."""
     env = dict(os.environ, SCCDC_EXECUTOR=executor, ROS_DOMAIN_ID=_domain())
     env.pop("SCCDC_DOMAIN_PER_RUN", None)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
         cmd = [sys.executable, "-m", "sccdc_controller.cli", "run", str(ROOT / "config" / "example1.yaml"),
                "--duration", str(duration_s), "--bag", str(bag), "--out", tmp, "--quiet"]
-        if composed:
+        if layout == "composed":
             cmd.append("--composed")
+        elif layout:
+            cmd += ["--compose", layout]
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=False)
         if proc.returncode != 0:
             raise RuntimeError(f"sccdc run failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
@@ -80,9 +83,10 @@ def main() -> int:
     for executor in ("events", "single"):
         row = {}
         cases = (("ring_3proc", ring, (3, args.cycles, executor)),
-                 ("stack_3proc", stack, (False, duration, executor)),
+                 ("stack_3proc", stack, ("", duration, executor)),
+                 ("stack_eso_controller", stack, ("eso,controller", duration, executor)),
                  ("ring_1proc", ring, (1, args.cycles, executor)),
-                 ("stack_composed", stack, (True, duration, executor)))
+                 ("stack_composed", stack, ("composed", duration, executor)))
         for label, fn, fargs in cases:
             runs = [fn(*fargs) for _ in range(args.repeats)]  # type: ignore[operator]
             row[label] = statistics.median(runs)

@@ -725,11 +725,13 @@ def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_rea
         seqs += [int(m.seq) for t, _, m in bags.messages(d, ("/plant/state",)) if t == "/plant/state"]
     assert seqs == list(range(len(seqs)))
     assert len(seqs) % per_split == 0 or len(seqs) % per_split == 1  # closed splits end at a split boundary
-    # the top-level listing names exactly the closed splits, and the whole bag reads from it
+    # the top-level listing names the closed splits (a kill while a split closes can leave
+    # that one, the last, off it: it is listed only once complete), and the bag reads from it
     listing = bags.read_metadata(bag / "metadata.yaml")["relative_file_paths"]
-    assert listing == [f"{d.name}/{d.name}.mcap" for d in closed]
+    names = [f"{d.name}/{d.name}.mcap" for d in closed]
+    assert listing in (names, names[:-1])
     from_top = [int(m.seq) for _, _, m in bags.messages(bag, ("/plant/state",))]
-    assert from_top == seqs
+    assert from_top == seqs[:len(from_top)] and len(seqs) - len(from_top) <= per_split + 1
     figure("recorder_kill", None,
            f"recorder SIGKILL after {kill_after_s:g} s: {len(closed)} closed splits readable, {len(seqs)} samples "
           f"kept, lost at most the open split ({per_split} samples = {split_s:g} s)")
@@ -969,3 +971,42 @@ def test_a_supervisor_trip_ends_the_run_at_once_with_exit_1_and_writes_every_res
     assert report.returncode == 1 and "Traceback" not in report.stderr, report.stderr[-2000:]
     figure("stop_supervisor_trip", wall, f"supervisor trip: the run ended in {wall:.1f} s (start-up included) with "
                                          "exit 1, bag, run.json, metrics and plots written; report reads the bag")
+
+
+def test_a_control_process_of_eso_and_controller_beside_the_plant_reproduces_offline(tmp_path: Path) -> None:
+    config = str(EXAMPLES / "example2.yaml")
+    assert runner.process_groups(False, ("eso", "controller")) == [["recorder"], ["eso", "controller"], ["plant"]]
+    info = runner.run_stack(config, "sccdc", 0.03, 1e-4, tmp_path / "bag", [], False, quiet=True,
+                            compose=("controller", "eso"))
+    assert {p.split("]")[0] for p in info["log"]} >= {"[eso+controller"}
+    cfg = cfgmod.load(config, ["duration_s=0.03"])
+    rec = analysis.result_from_bag(build_loop(cfg), tmp_path / "bag", 0.0, run=info["run"])
+    np.testing.assert_array_equal(rec.x, simulate(build_loop(cfg)).x)
+    from sccdc_controller.core.errors import InputError
+
+    with pytest.raises(InputError, match="--compose eso,planet"):
+        runner.process_groups(False, ("eso", "planet"))
+
+
+def test_scheduling_pins_a_process_to_its_role_cpu_and_refuses_a_cpu_it_may_not_use() -> None:
+    import os
+    from types import SimpleNamespace
+
+    from sccdc_controller.core.errors import ConfigError
+    from sccdc_controller.nodes.common import apply_scheduling
+
+    before = os.sched_getaffinity(0)
+    cpu = min(before)
+    logs: list[str] = []
+    node = SimpleNamespace(ROLE="control", cfg=cfgmod.load(EXAMPLES / "example1.yaml", [f"realtime.cpu_control={cpu}"]),
+                           get_logger=lambda: SimpleNamespace(info=logs.append))
+    try:
+        assert apply_scheduling([node]) == f"pinned to CPU {cpu}"  # type: ignore[list-item]
+        assert os.sched_getaffinity(0) == {cpu} and logs
+    finally:
+        os.sched_setaffinity(0, before)
+    bad = SimpleNamespace(ROLE="plant", cfg=cfgmod.load(EXAMPLES / "example1.yaml", ["realtime.cpu_plant=4095"]),
+                          get_logger=lambda: SimpleNamespace(info=logs.append))
+    with pytest.raises(ConfigError, match=r"realtime\.cpu_plant = 4095: this process may run on CPUs"):
+        apply_scheduling([bad])  # type: ignore[list-item]
+    assert os.sched_getaffinity(0) == before

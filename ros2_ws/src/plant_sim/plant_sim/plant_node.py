@@ -43,6 +43,8 @@ from sccdc_msgs.msg import PlantState
 class PlantSimNode(common.StackNode):
     """ROS adapter around :class:`sccdc_controller.core.plant.SampledPlant`."""
 
+    ROLE = "plant"
+
     def __init__(self, **kwargs: object) -> None:
         super().__init__("plant_sim", **kwargs)
         cfg = self.cfg

@@ -180,6 +180,45 @@ def result_from_bag(loop: Loop, path: str | Path, wall_s: float, *, verify: bool
     return res
 
 
+def realtime_section(path: str | Path, dt_s: float) -> dict[str, Any]:
+    """The ``realtime`` metrics of a real-time run's bag (None where a quantity was not measured).
+
+    Period jitter, state-to-command latency and late commands are the plant's own books
+    (its last diagnostics: it stamps each sample and sees each command arrive); safe-mode
+    entries and unanswered samples come from the controller's statuses.
+    """
+    names = bags.loop_names(path)
+    diag = names["/plant/state"][: -len("/plant/state")] + "/diagnostics"
+    values: dict[str, float] = {}
+    for _, _, msg in bags.messages(path, (diag,)):
+        for status in msg.status:
+            if status.name.rsplit("/", 1)[-1] == "plant_sim":
+                for kv in status.values:
+                    try:
+                        values[str(kv.key)] = float(kv.value)
+                    except ValueError:
+                        continue
+    entries = unanswered = 0
+    safe = False
+    for s in bags.samples(path):
+        now = s.controller.startswith("safe")
+        entries += now and not safe
+        safe = now
+        unanswered += not s.controller
+
+    def get(key: str) -> float | None:
+        v = values.get(key)
+        return v if v is not None and math.isfinite(v) else None
+
+    cycles = get("cycles")
+    late = get("late")
+    return {"rate_hz": 1.0 / dt_s, "cycles": int(cycles) if cycles is not None else None,
+            "late": int(late) if late is not None else None,
+            "jitter_p50_ms": get("jitter_p50_ms"), "jitter_p99_ms": get("jitter_p99_ms"),
+            "latency_p50_ms": get("latency_p50_ms"), "latency_p99_ms": get("latency_p99_ms"),
+            "safe_mode_entries": entries, "samples_without_status": unanswered}
+
+
 def recording_summary(path: str | Path) -> dict[str, Any] | None:
     f = Path(path) / "recording.json"
     return bags.read_json(f, "recording summary") if f.exists() else None

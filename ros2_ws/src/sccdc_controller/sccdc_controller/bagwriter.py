@@ -316,3 +316,54 @@ class Recording:
 
     def close(self) -> None:
         self._close_split()
+
+
+class BackgroundRecording:
+    """A :class:`Recording` written by a thread of its own: the loop's thread only enqueues.
+
+    Chunk compression, split rotation, the fsync of the listing: none of it may stall a
+    control period (a split rotation took 10-20 ms on the loop's thread). The queue holds
+    what the writer has not taken yet; ``max_backlog`` says how far it fell behind. An
+    error in the writer is raised again by the next :meth:`write` or by :meth:`close`.
+    """
+
+    def __init__(self, recording: Recording) -> None:
+        import queue
+        import threading
+
+        self.recording = recording
+        self.queue: queue.SimpleQueue[tuple[str, int, bytes] | None] = queue.SimpleQueue()
+        self.error: BaseException | None = None
+        self.max_backlog = 0
+        self.thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self.queue.get()
+            if item is None:
+                return
+            if self.error is None:
+                try:
+                    self.recording.write(*item)
+                except BaseException as exc:  # kept for the loop's thread to raise
+                    self.error = exc
+
+    def write(self, name: str, log_ns: int, data: bytes) -> None:
+        if self.error is not None:
+            raise BagError(f"{self.recording.path}: the bag writer failed: {self.error}") from self.error
+        self.queue.put((name, log_ns, data))
+        backlog = self.queue.qsize()
+        self.max_backlog = max(self.max_backlog, backlog)
+
+    @property
+    def splits(self) -> int:
+        return self.recording.splits
+
+    def close(self) -> None:
+        self.queue.put(None)
+        self.thread.join()
+        if self.error is None:
+            self.recording.close()
+        if self.error is not None:
+            raise BagError(f"{self.recording.path}: the bag writer failed: {self.error}") from self.error

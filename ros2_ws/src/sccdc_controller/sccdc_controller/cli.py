@@ -91,10 +91,11 @@ def table(m: dict[str, Any]) -> str:
         rows.append(("time saturated", f"{m['u_saturated_s']:.4g} s"))
     if "realtime" in m:
         rt = m["realtime"]
-        rows.append(("real time", f"{rt['rate_hz']:g} Hz, {rt['cycles']} cycles, {rt['late']} late, jitter p50/p99 "
-                                  f"{_f(rt['jitter_p50_ms'])}/{_f(rt['jitter_p99_ms'])} ms, latency p50/p99 "
-                                  f"{_f(rt['latency_p50_ms'])}/{_f(rt['latency_p99_ms'])} ms, "
-                                  f"{rt['safe_mode_entries']} safe-mode entries"))
+        rows.append(("real time", f"{rt['rate_hz']:g} Hz, {_f(rt['cycles'])} cycles, {_f(rt['late'])} late"))
+        rows.append(("  period jitter p50 / p99", f"{_f(rt['jitter_p50_ms'])} / {_f(rt['jitter_p99_ms'])} ms"))
+        rows.append(("  sample-to-command p50 / p99", f"{_f(rt['latency_p50_ms'])} / {_f(rt['latency_p99_ms'])} ms"))
+        rows.append(("  safe-mode entries", f"{rt['safe_mode_entries']} ({rt['samples_without_status']} samples "
+                                            "without a status)"))
     rows += [
         ("pre-run checks", "feasible" if m["feasible"] else "NOT feasible"),
         ("barrier crossed", "no" if m["barrier_crossed"] is None else json.dumps(m["barrier_crossed"])),
@@ -180,12 +181,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not report.feasible:
         print(report.text())
         return 1
-    mode = "one process (--composed)" if args.composed else "3 node processes + recorder"
+    from .runner import process_groups
+
+    compose = tuple(n.strip() for n in args.compose.split(",") if n.strip()) if args.compose else ()
+    groups = process_groups(args.composed, compose)
+    mode = "one process (--composed)" if len(groups) == 1 else " | ".join("+".join(g) for g in groups)
     print(f"sccdc run {args.config} --controller {law}: {cfg.duration_s:g} s, dt {cfg.dt_s:g} s, {mode}; bag {bag}")
     info = run_stack(args.config, law, cfg.duration_s, cfg.dt_s, bag, sets, args.composed,
-                     storage=args.storage, quiet=args.quiet, supervisor=args.supervisor, namespace=args.namespace)
+                     storage=args.storage, quiet=args.quiet, supervisor=args.supervisor, namespace=args.namespace,
+                     compose=compose)
     res = analysis.result_from_bag(loop, bag, info["wall_s"], run=info["run"])
     m = res.document(args.config, report.feasible)
+    if cfg.timing.mode == "realtime":
+        m["realtime"] = analysis.realtime_section(bag, cfg.dt_s)
     rec = info["recording"] or {}
     problems = _run_problems(rec)
     if problems:
@@ -434,6 +442,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive, help="run length [s] (default: duration_s)")
     p.add_argument("--bag", help="bag directory to write, new (default: OUT/bag)")
     p.add_argument("--composed", action="store_true", help="all nodes in one process on one executor")
+    p.add_argument("--compose", metavar="NODES",
+                   help="these nodes in one process, the others each in its own, e.g. eso,controller (a robot's "
+                        "control process beside the plant's driver); of recorder, eso, controller, plant")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     p.add_argument("--json", help="metrics JSON, a new file (default: OUT/metrics.json)")
     p.add_argument("--out", help="a new or empty directory for plots and metrics "

@@ -39,6 +39,28 @@ EXECUTABLES = {
 }
 SUPERVISOR = ("sccdc_controller", "supervisor_node")
 COMPOSED = ("sccdc_controller", "composed")
+#: the order the nodes start in (the recorder first: it must not miss the first sample)
+NODE_ORDER = ("recorder", "eso", "controller", "plant")
+
+
+def process_groups(composed: bool, compose: tuple[str, ...] = ()) -> list[list[str]]:
+    """The processes of a run, each the nodes it holds, in start order.
+
+    ``composed``: one process; ``compose``: those nodes in one process, the others each in
+    their own (``("eso", "controller")`` is a robot's control process beside the plant's
+    driver); neither: a process per node.
+    """
+    bad = [n for n in compose if n not in NODE_ORDER]
+    if bad or len(set(compose)) != len(compose) or len(compose) == 1:
+        raise InputError(f"--compose {','.join(compose)}: expected two or more distinct nodes of "
+                         f"{', '.join(NODE_ORDER)}")
+    if composed or len(compose) == len(NODE_ORDER):
+        return [list(NODE_ORDER)]
+    together = [n for n in NODE_ORDER if n in compose]
+    groups = [[n] for n in NODE_ORDER if n not in compose]
+    if together:
+        groups.append(together)
+    return sorted(groups, key=lambda g: NODE_ORDER.index(g[0]))
 
 
 #: exit codes of a node that stopped as asked: done (0), or at the SIGINT the runner sent
@@ -227,7 +249,8 @@ def _wait_for(main: Proc, stack: ProcessGroup, start: float, duration_s: float, 
 
 def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, sets: list[str],
               composed: bool, storage: str = "mcap", quiet: bool = False,
-              stall_s: float = 30.0, supervisor: bool = False, namespace: str = "") -> dict[str, Any]:
+              stall_s: float = 30.0, supervisor: bool = False, namespace: str = "",
+              compose: tuple[str, ...] = ()) -> dict[str, Any]:
     """Run the stack to the end of ``duration_s``; return wall time, exit codes, log tail.
 
     ``namespace``: every node under it (``-r __ns:=NS``), the recorder included; two stacks
@@ -270,19 +293,22 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     start = time.monotonic()
     with _signals_stop_the_stack():
         try:
-            if composed:
-                flags = ["--supervisor"] if supervisor else []
-                main = stack.start("composed", [str(executable(*COMPOSED)), *flags,
-                                                *ros_args(config, sets, rec_extra, namespace)], env)
-            else:
-                main = stack.start("recorder", [str(executable(*EXECUTABLES["recorder"])),
-                                                *ros_args(config, sets, rec_extra, namespace)], env)
-                for name in ("eso", "controller", *(("supervisor",) if supervisor else ())):
-                    exe = SUPERVISOR if name == "supervisor" else EXECUTABLES[name]
-                    argv = [str(executable(*exe)), *ros_args(config, sets, common_extra, namespace)]
-                    stack.start(name, argv, env)
-                stack.start("plant", [str(executable(*EXECUTABLES["plant"])),
-                                      *ros_args(config, sets, common_extra, namespace)], env)
+            main = None
+            for group in process_groups(composed, compose):
+                extra = rec_extra if "recorder" in group else common_extra
+                if len(group) == 1:
+                    argv = [str(executable(*EXECUTABLES[group[0]]))]
+                else:
+                    argv = [str(executable(*COMPOSED)), "--nodes", ",".join(group),
+                            *(["--supervisor"] if supervisor and len(group) == len(NODE_ORDER) else [])]
+                proc = stack.start("composed" if len(group) == len(NODE_ORDER) else "+".join(group),
+                                   [*argv, *ros_args(config, sets, extra, namespace)], env)
+                if "recorder" in group:
+                    main = proc
+                if supervisor and group[0] == "recorder" and len(group) < len(NODE_ORDER):
+                    stack.start("supervisor", [str(executable(*SUPERVISOR)),
+                                               *ros_args(config, sets, common_extra, namespace)], env)
+            assert main is not None
             _wait_for(main, stack, start, duration_s, dt_s, stall_s)
             wall = time.monotonic() - start
             codes = stack.stop()

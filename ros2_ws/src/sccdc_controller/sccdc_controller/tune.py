@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
@@ -313,7 +314,14 @@ def _finish(study: Any, cfg: cfgmod.Config, config_path: str, text: str, task: T
     best = min(feas, key=lambda t: (t.value, t.number))
     doc["trials_to_best"] = best.number + 1
     values: dict[str, list[float]] = best.user_attrs["values"]
-    tuned_text = cfgmod.rewrite_params_text(text, {**_overrides(task.sets), **values}, str(out / "tuned.yaml"))
+    moved = {}
+    if cfg.plant.engine == "mujoco" and not Path(cfg.plant.mjcf).is_absolute():
+        # tuned.yaml lives elsewhere: its model path, relative to it, still names the same file
+        from .core.mujoco_plant import resolve_mjcf
+
+        moved["plant.mjcf"] = os.path.relpath(resolve_mjcf(cfg), out.resolve())
+    tuned_text = cfgmod.rewrite_params_text(text, {**_overrides(task.sets), **moved, **values},
+                                            str(out / "tuned.yaml"))
     header = (f"# Tuned by `sccdc tune` ({sampler}, {len(trials)} trials, {len(task.seeds)} robust draws) on "
               f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} from {config_path}"
               + (f" with {' '.join(task.sets)}" if task.sets else "")

@@ -220,6 +220,16 @@ SCHEMA: tuple[Param, ...] = (
     Param(name="timing.mode", kind="string", choices=get_args(TimingMode), default="lockstep",
           description="lockstep: the plant advances one dt_s per command, publishing /clock (deterministic); "
                       "realtime: the plant integrates on a wall-clock timer of period dt_s"),
+    Param(name="realtime.cpu_plant", kind="integer", lo=-1, hi=4095, default=-1, read_only=True,
+          description="the CPU the plant's process is pinned to (-1: not pinned); a process holding several "
+                      "nodes takes the control CPU if it runs the ESO or the controller"),
+    Param(name="realtime.cpu_control", kind="integer", lo=-1, hi=4095, default=-1, read_only=True,
+          description="the CPU of the ESO's and the controller's process (-1: not pinned)"),
+    Param(name="realtime.cpu_recorder", kind="integer", lo=-1, hi=4095, default=-1, read_only=True,
+          description="the CPU of the recorder's process (-1: not pinned)"),
+    Param(name="realtime.fifo_priority", kind="integer", lo=0, hi=99, default=0, read_only=True,
+          description="SCHED_FIFO priority of the plant's and the control process (0: the normal scheduler); "
+                      "needs CAP_SYS_NICE or an rtprio limit, refused with exit 2 where not permitted"),
     Param(name="lockstep.retry_s", kind="double", lo=1e-3, hi=60.0, default=0.5,
           description="wall time without a command before the plant re-sends its state [s]"),
     Param(name="lockstep.wait", kind="bool", default=True,

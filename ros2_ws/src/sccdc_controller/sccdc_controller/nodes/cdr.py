@@ -14,6 +14,7 @@ import struct
 
 _HEADER = struct.Struct("<iiI")  # sec, nanosec (read as int, it is < 1e9), frame_id length
 _U64X2 = struct.Struct("<QQ")
+_U64X2_F64 = struct.Struct("<QQd")
 _CLOCK = struct.Struct("<iI")
 
 
@@ -50,3 +51,15 @@ def clock_ns(data: bytes) -> int:
         raise CdrError("not a little-endian CDR Clock")
     sec, nsec = _CLOCK.unpack_from(data, 4)
     return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def command(data: bytes) -> tuple[int, int, int, float]:
+    """``(stamp_ns, seq, state_seq, u)`` of an ``sccdc_msgs/ControlCommand`` (u right after the seqs)."""
+    _check(data)
+    sec, nsec, length = (int(v) for v in _HEADER.unpack_from(data, 4))
+    end = 16 + length
+    start = 4 + ((end - 4 + 7) & ~7)
+    if start + 24 > len(data) or length > len(data):
+        raise CdrError("truncated command")
+    seq, state_seq, u = _U64X2_F64.unpack_from(data, start)
+    return sec * 1_000_000_000 + nsec, int(seq), int(state_seq), float(u)

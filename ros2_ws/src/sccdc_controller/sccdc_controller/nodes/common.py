@@ -14,6 +14,7 @@ parser would take a duplicate key last-wins and expand an alias bomb.
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import signal
@@ -250,6 +251,10 @@ class MatchGate:
             self.ready = all(pub.get_subscription_count() >= want for pub, want in self.expected)
             if self.ready:
                 self.node.get_logger().info("every publisher matched; the loop can start")
+                # what start-up allocated (modules, derived laws, compiled code) is never garbage:
+                # out of the collector's sight, a collection no longer walks it inside a period
+                gc.collect()
+                gc.freeze()
             elif time.monotonic() - self._told > 2.0:
                 # a stall at start-up is a discovery problem; say where it is
                 self._told = time.monotonic()
@@ -303,6 +308,8 @@ class StackNode(Node):
 
     # -- hooks ------------------------------------------------------------------------------
     finished = False
+    #: which ``realtime.cpu_*`` a process holding this node takes (see apply_scheduling)
+    ROLE = "control"
 
     def accept(self, cfg: cfgmod.Config) -> str | None:
         """A runtime change to ``cfg`` is acceptable (None) or refused (the reason)."""
@@ -437,6 +444,7 @@ def spin_nodes(
         for make in makes:
             nodes.append(make())
             executor.add_node(nodes[-1])
+        apply_scheduling(nodes)
         # spin_once in a loop: EventsExecutor.spin() fired no timer and ignored SIGINT and
         # SIGTERM here (rclpy 7.1.6); spin_once does both
         executor_errors = 0
@@ -485,6 +493,40 @@ def spin_nodes(
     if stop and code == 0:
         code = EXIT_SIGNAL_BASE + stop[0]
     return code
+
+
+def apply_scheduling(nodes: Sequence[StackNode]) -> str:
+    """Pin this process and set its scheduling class as ``realtime.*`` says; what was done.
+
+    The role is the process's: control if it runs the ESO or the controller, else plant,
+    else recorder. Raises ConfigError (exit 2) naming the parameter where the OS refuses.
+    """
+    if not nodes:
+        return ""
+    roles = {n.ROLE for n in nodes}
+    role = "control" if "control" in roles else "plant" if "plant" in roles else "recorder"
+    cfg = nodes[0].cfg
+    cpu = {"control": cfg.params["realtime.cpu_control"], "plant": cfg.params["realtime.cpu_plant"],
+           "recorder": cfg.params["realtime.cpu_recorder"]}[role]
+    done = []
+    if cpu >= 0:
+        allowed = sorted(os.sched_getaffinity(0))
+        if cpu not in allowed:
+            raise ConfigError(f"realtime.cpu_{role} = {cpu}: this process may run on CPUs {allowed}")
+        os.sched_setaffinity(0, {cpu})
+        done.append(f"pinned to CPU {cpu}")
+    prio = cfg.params["realtime.fifo_priority"]
+    if prio and role != "recorder":
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+        except PermissionError:
+            raise ConfigError(f"realtime.fifo_priority = {prio}: SCHED_FIFO is not permitted for this user (it "
+                              "needs CAP_SYS_NICE, or an rtprio limit in /etc/security/limits.conf); set 0 for the "
+                              "normal scheduler") from None
+        done.append(f"SCHED_FIFO priority {prio}")
+    if done:
+        nodes[0].get_logger().info(f"{role} process: " + ", ".join(done))
+    return ", ".join(done)
 
 
 def run(make: Callable[[], StackNode], args: Sequence[str] | None = None) -> int:

@@ -1,4 +1,7 @@
-"""The whole stack in one process on one executor (``sccdc run --composed``).
+"""Nodes of the stack in one process on one executor (``sccdc run --composed`` / ``--compose``).
+
+``--nodes eso,controller`` makes the control process of a robot's deployment (the plant's
+driver and the recorder apart); the default is the whole stack.
 
 The same node classes as the separate executables; the parameters of ``--ros-args`` apply
 to each. ``--executor events`` (default) uses ``rclpy.experimental.EventsExecutor``,
@@ -16,6 +19,8 @@ from rclpy.utilities import remove_ros_args
 
 from .common import EXECUTORS, StackNode, precheck, spin_nodes
 
+NODES = ("recorder", "eso", "controller", "plant")
+
 
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
@@ -25,6 +30,9 @@ def main(args: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="composed")
     parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("SCCDC_EXECUTOR", "events"))
     parser.add_argument("--supervisor", action="store_true", help="also run the safety supervisor")
+    parser.add_argument("--nodes", default=",".join(NODES),
+                        help=f"the nodes of this process, comma-separated, of {', '.join(NODES)} (default: all); "
+                             "e.g. eso,controller for a control process beside a plant's driver")
     try:
         own = remove_ros_args(argv)[1:]
     except Exception as exc:  # rcl's argument errors (RCLError)
@@ -38,13 +46,21 @@ def main(args: list[str] | None = None) -> int:
     from .recorder_node import RecorderNode
     from .supervisor_node import SupervisorNode
 
-    makes: list[Callable[[], StackNode]] = [RecorderNode, EsoNode, ControllerNode, PlantSimNode]
+    chosen = [n.strip() for n in opts.nodes.split(",") if n.strip()]
+    unknown = [n for n in chosen if n not in NODES]
+    if unknown or not chosen or len(set(chosen)) != len(chosen):
+        print(f"composed: --nodes {opts.nodes!r}: expected distinct names of {', '.join(NODES)}", file=sys.stderr,
+              flush=True)
+        return 2
+    classes: dict[str, Callable[[], StackNode]] = {"recorder": RecorderNode, "eso": EsoNode,
+                                                   "controller": ControllerNode, "plant": PlantSimNode}
+    makes = [classes[n] for n in NODES if n in chosen]  # the recorder first: it decides the end
     if opts.supervisor:
-        makes.insert(1, SupervisorNode)
+        makes.insert(1 if "recorder" in chosen else 0, SupervisorNode)
 
     def finished(nodes: Sequence[StackNode]) -> bool:
-        # the recorder, first, decides when the run is over
-        return bool(nodes) and nodes[0].finished
+        # with the recorder here, it decides when the run is over; else a signal does
+        return "recorder" in chosen and bool(nodes) and nodes[0].finished
 
     return spin_nodes(makes, argv, finished=finished, executor_kind=opts.executor)
 

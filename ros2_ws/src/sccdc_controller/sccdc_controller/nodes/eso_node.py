@@ -21,14 +21,14 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
 
-from sccdc_msgs.msg import EsoEstimate, PlantState
+from sccdc_msgs.msg import ControlCommand, EsoEstimate, PlantState
 
 from ..core.config import Config
 from ..core.eso import build_observer_runtime, xe_hat_vector
 from ..core.gate import InputGate, Verdict
 from ..core.model import build_plant
 from ..core.plant import Actuator
-from . import common, topics
+from . import cdr, common, topics
 from .joints import CommandSource, JointStateReader
 
 
@@ -58,8 +58,13 @@ class EsoNode(common.StackNode):
                                                       common.STACK_QOS)
         else:
             self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, common.STACK_QOS)
-        self.cmd_sub = self.create_subscription(self.command_source.msg_type, self.command_source.topic,
-                                                self.on_command, common.STACK_QOS)
+        if self.command_source.float64:
+            self.cmd_sub = self.create_subscription(self.command_source.msg_type, self.command_source.topic,
+                                                    self.on_command, common.STACK_QOS)
+        else:
+            # watched, not used: read from the bytes (no message object per cycle)
+            self.cmd_sub = self.create_subscription(ControlCommand, topics.COMMAND, self.on_command_bytes,
+                                                    common.STACK_QOS, raw=True)
         # joint_state with interface.applied command: the input the plant applied is our own
         # last command through the actuator model (a JointState does not say it)
         self.actuator = Actuator(self.cfg.plant.u_max, self.cfg.plant.du_max, self.cfg.dt_s)
@@ -93,13 +98,24 @@ class EsoNode(common.StackNode):
     def exit_code(self) -> int:
         return 1 if self.sources.check_.episodes or self.cmd_sources.check_.episodes else 0
 
-    def on_command(self, msg: Any) -> None:
-        if not self.cmd_sources.trusted(time.monotonic()):
+    def on_command_bytes(self, data: bytes) -> None:
+        try:
+            stamp_ns, seq, state_seq, u = cdr.command(data)
+        except cdr.CdrError as exc:
+            self.cmd_gate.reject("length", f"{topics.COMMAND}: {exc}")
             return
+        self.take_command(seq, state_seq, stamp_ns, u)
+
+    def on_command(self, msg: Any) -> None:
         try:
             seq, state_seq, stamp_ns, u = self.command_source.read(msg, self.last_seq or 0)
         except ValueError as exc:
             self.cmd_gate.reject("length", str(exc))
+            return
+        self.take_command(seq, state_seq, stamp_ns, u)
+
+    def take_command(self, seq: int, state_seq: int, stamp_ns: int, u: float) -> None:
+        if not self.cmd_sources.trusted(time.monotonic()):
             return
         if self.cmd_gate.check(seq, stamp_ns, {"u": (u,)}) is not Verdict.NEW:
             return

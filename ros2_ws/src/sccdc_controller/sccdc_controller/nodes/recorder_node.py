@@ -50,6 +50,8 @@ _EMPTY_FAILURE = b"\x01\x00\x00\x00\x00"  # the CDR tail of a status whose failu
 
 
 class RecorderNode(common.StackNode):
+    ROLE = "recorder"
+
     def __init__(self, **kwargs: object) -> None:
         super().__init__("recorder", **kwargs)
         cfg = self.cfg
@@ -79,16 +81,22 @@ class RecorderNode(common.StackNode):
         self.last_report = time.monotonic()
         self.started_wall = time.monotonic()
         self.path.mkdir(parents=True)
-        self.recording: bagwriter.Recording | None = None
         self.subs: dict[str, Any] = {}
         for topic in self.recorded:
             qos = common.STOP_QOS if topic == topics.STOP else common.STACK_QOS
             self.subs[topic] = self.create_subscription(_CLASSES[topic], topic, self._make_cb(topic), qos, raw=True)
         self.names = {t: sub.topic_name for t, sub in self.subs.items()}  # resolved: namespace and remaps
-        self.recording = bagwriter.Recording(
+        self.qos_cache: dict[str, list[Qos]] = {}
+        self.create_timer(1.0, self.refresh_qos)
+        recording = bagwriter.Recording(
             self.path, cfg.bag.storage, self.split_ns,
             [bagwriter.TopicSpec(self.names[t], bags.TYPE_OF_TOPIC["/" + t]) for t in self.recorded],
             qos_of=self.offered_qos)
+        # real time: writes and split rotation on a thread of their own, never inside a period;
+        # lockstep has no deadline, and there the thread's share of the GIL cost a composed
+        # loop a third of its rate (2 400 -> 1 600 cycles/s), so the loop's thread writes
+        self.recording: bagwriter.Recording | bagwriter.BackgroundRecording = (
+            bagwriter.BackgroundRecording(recording) if self.realtime else recording)
         self.expected_publishers = {t: 1 for t in self.recorded
                                     if t not in (topics.DIAGNOSTICS, topics.CLOCK, topics.STOP)}
         if not self.realtime:
@@ -103,8 +111,16 @@ class RecorderNode(common.StackNode):
         return cb
 
     def offered_qos(self, name: str) -> list[Qos]:
-        """The QoS each publisher of ``name`` offers, as rosbag2 records it (for replay to offer the same)."""
-        return [_qos(info.qos_profile) for info in self.get_publishers_info_by_topic(name)]
+        """The QoS each publisher of ``name`` offers, as rosbag2 records it (for replay to offer the same).
+
+        Read by the bag writer's thread as each split opens; the graph is queried on the
+        node's own thread (:meth:`refresh_qos`), at the first message and once a second.
+        """
+        return self.qos_cache.get(name, [])
+
+    def refresh_qos(self) -> None:
+        for name in self.names.values():
+            self.qos_cache[name] = [_qos(info.qos_profile) for info in self.get_publishers_info_by_topic(name)]
 
     def _audit_source(self, topic: str) -> None:
         want = self.expected_publishers.get(topic)
@@ -150,7 +166,8 @@ class RecorderNode(common.StackNode):
         # one time base per bag: sim time in lockstep (a message's log time is its sample's time;
         # /clock is recorded), the receive time in real time, as rosbag2 records
         log_ns = time.time_ns() if self.realtime else (stamp_ns if stamp_ns >= 0 else round(self.last_t_s * 1e9))
-        assert self.recording is not None
+        if not self.qos_cache:
+            self.refresh_qos()  # every publisher is matched before the first sample goes out
         self.recording.write(self.names[topic], log_ns, data)
         self.counts[topic] += 1
         if topic == topics.STATE:
@@ -200,8 +217,10 @@ class RecorderNode(common.StackNode):
                 entry.update(published=a.published, missing=a.missing, duplicates=a.duplicates)
                 ok = ok and a.missing == 0
             doc_topics["/" + topic] = entry
-        splits = self.recording.splits if self.recording is not None else 0
+        splits = self.recording.splits
+        backlog = getattr(self.recording, "max_backlog", 0)
         return {"recorded_equals_published": ok, "topics": doc_topics, "splits": splits,
+                "writer_max_backlog": backlog,
                 "failure": self.failure or None, "storage": self.cfg.bag.storage,
                 "time_base": "system" if self.realtime else "sim",
                 "namespace": self.get_namespace(),
@@ -220,8 +239,7 @@ class RecorderNode(common.StackNode):
         return 1 if bad else 0
 
     def close(self) -> None:
-        if self.recording is not None:
-            self.recording.close()
+        self.recording.close()
         doc = self.audit()
         (self.path / "recording.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         ended = ("stopped" if doc["stopped"] else "failed" if self.failure else
