@@ -275,19 +275,34 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool) -
 
 
 def sweep_scaling(sizes: tuple[int, ...], duration_s: float) -> list[dict[str, Any]]:
+    """Wall time of M runs on 1 and 2 local processes and on a Dask LocalCluster of 1 and 2 workers."""
     from sccdc_controller import sweep
+    from sccdc_controller.cluster import DaskEngine, LocalEngine
 
     print(f"6. sweep scaling (Example 1, sweep.duration_s = {duration_s:g})", flush=True)
     rows = []
     cfg_path = str(ROOT / "config" / "example1.yaml")
+    engines = {"local_1w": lambda: LocalEngine(1), "local_2w": lambda: LocalEngine(2),
+               "dask_1w": lambda: DaskEngine("local", local_workers=1),
+               "dask_2w": lambda: DaskEngine("local", local_workers=2)}
     for m in sizes:
         row: dict[str, Any] = {"runs": m}
-        for w in (1, 2):
-            doc = sweep.sweep(cfg_path, [f"sweep.duration_s={duration_s}"], "sccdc", m, 1, w, None)
-            row[f"wall_s_{w}w"] = doc["wall_s"]
-        row["speedup_2w"] = row["wall_s_1w"] / row["wall_s_2w"]
-        print(f"   M={m}: 1 worker {row['wall_s_1w']:.2f} s, 2 workers {row['wall_s_2w']:.2f} s "
-              f"({row['speedup_2w']:.2f}x)", flush=True)
+        for label, make in engines.items():
+            eng = make()
+            try:
+                with tempfile.TemporaryDirectory() as tmp:
+                    doc = sweep.sweep(cfg_path, [f"sweep.duration_s={duration_s}"], "sccdc", m, 1, None, Path(tmp),
+                                      engine=eng)
+            finally:
+                eng.close()
+            row[f"wall_s_{label}"] = doc["wall_s"]
+        row["speedup_2w"] = row["wall_s_local_1w"] / row["wall_s_local_2w"]
+        row["dask_speedup_2w"] = row["wall_s_dask_1w"] / row["wall_s_dask_2w"]
+        row["dask_overhead_ms_per_run"] = 1e3 * (row["wall_s_dask_1w"] - row["wall_s_local_1w"]) / m
+        print(f"   M={m}: local 1/2 workers {row['wall_s_local_1w']:.2f} / {row['wall_s_local_2w']:.2f} s "
+              f"({row['speedup_2w']:.2f}x); Dask LocalCluster 1/2 {row['wall_s_dask_1w']:.2f} / "
+              f"{row['wall_s_dask_2w']:.2f} s ({row['dask_speedup_2w']:.2f}x); Dask overhead "
+              f"{row['dask_overhead_ms_per_run']:.2f} ms/run", flush=True)
         rows.append(row)
     return rows
 
@@ -346,7 +361,9 @@ def main() -> int:
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), False),
             realtime(2000 if args.quick else 20_000, 1e-3, (), False),
             realtime(1000 if args.quick else 4000, 5e-3, (), False)],
-        "sweep": lambda: sweep_scaling((1, 10) if args.quick else (1, 10, 100, 1000), 0.05),
+        # 0.4 s runs (a tenth of Example 1's sweep.duration_s): what a study costs per run, and the
+        # engine's overhead against that
+        "sweep": lambda: sweep_scaling((10, 100) if args.quick else (10, 100, 1000), 0.4),
         "profile": lambda: profile_composed(1000 if args.quick else 5000),
     }
     only = args.only.split(",") if args.only else list(sections)

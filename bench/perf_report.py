@@ -105,13 +105,17 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           f"{one['latency_p99_ms']:.3f} ms).",
           f"- Target: three processes at 500 Hz, zero late in 10^5 — {_verdict(five['late'] == 0)} "
           f"({five['late']} late).", ""]
-    L += ["## 6. Sweep scaling (Example 1, runs of `sweep.duration_s = 0.05` s)", "",
-          "| runs M | 1 worker s | 2 workers s | speed-up |", "|---|---|---|---|"]
+    L += ["## 6. Sweep scaling (Example 1, runs of `sweep.duration_s = 0.4` s)", "",
+          "| runs M | local, 1 worker s | local, 2 workers s | speed-up | Dask LocalCluster, 1 worker s | "
+          "2 workers s | speed-up | Dask overhead ms per run |", "|---|---|---|---|---|---|---|---|"]
     for r in doc["sweep"]:
-        L.append(f"| {r['runs']} | {r['wall_s_1w']:.2f} | {r['wall_s_2w']:.2f} | {r['speedup_2w']:.2f}x |")
+        L.append(f"| {r['runs']} | {r['wall_s_local_1w']:.2f} | {r['wall_s_local_2w']:.2f} | {r['speedup_2w']:.2f}x | "
+                 f"{r['wall_s_dask_1w']:.2f} | {r['wall_s_dask_2w']:.2f} | {r['dask_speedup_2w']:.2f}x | "
+                 f"{r['dask_overhead_ms_per_run']:.2f} |")
     top = doc["sweep"][-1]
-    L += ["", f"- Target: {top['runs']} runs use both cores (at least 1.7x) — {_verdict(top['speedup_2w'] >= 1.7)} "
-          f"({top['speedup_2w']:.2f}x).", ""]
+    L += ["", f"- Target: {top['runs']} runs on a 2-worker LocalCluster at least 1.8x one worker — "
+          f"{_verdict(top['dask_speedup_2w'] >= 1.8)} ({top['dask_speedup_2w']:.2f}x); local processes "
+          f"{top['speedup_2w']:.2f}x.", ""]
     prof = doc.get("profile")
     if prof:
         L += [f"## 7. What bounds the ROS loop: cProfile of `--composed` ({prof['cycles']} cycles, "

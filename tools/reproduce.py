@@ -85,11 +85,13 @@ def mujoco_section(scratch: Path, docs: Path, runs: int) -> list[str]:
         ros_doc = ros.document(config, True)
         print(f"== {name}: SCCDC and FLC offline (figures)", file=sys.stderr)
         outs = compare(config, ["sccdc", "flc"], [], docs / "mujoco" / name)
-        offline = {o.law: summary_row(o, cfg) for o in outs}
+        offline = {o.law: summary_row(o) for o in outs}
         sweeps = {}
         for law in ("sccdc", "flc"):
             print(f"== {name}: sweep of {runs} {law} runs", file=sys.stderr)
-            sweeps[law] = sweep(config, [], law, runs, 1, default_workers(), docs / "mujoco" / name / f"sweep-{law}")
+            where = docs / "mujoco" / name / f"sweep-{law}"
+            where.mkdir(parents=True, exist_ok=True)
+            sweeps[law] = sweep(config, [], law, runs, 1, default_workers(), where)
         rows.append((name, what, ros_doc, offline, sweeps))
     out = [
         MUJOCO_BEGIN,
@@ -185,19 +187,19 @@ def main() -> int:
         laws = list(PRINTED[example])
         print(f"== {example}: shipped gains, offline", file=sys.stderr)
         shipped = compare(config, laws, [], docs / example)
-        rows = {o.law: summary_row(o, cfg) for o in shipped}
+        rows = {o.law: summary_row(o) for o in shipped}
         printed_rows = {}
         for law in laws:
             print(f"== {example}: {law} with the printed gains", file=sys.stderr)
             outs = compare(config, [law], PRINTED[example][law], scratch / example / f"printed-{law}",
                            with_figures=False)
-            printed_rows[law] = summary_row(outs[0], cfgmod.load(ROOT / config, PRINTED[example][law]))
+            printed_rows[law] = summary_row(outs[0])
         ros_rows: dict[str, Any] = {}
         if not args.no_ros:
             print(f"== {example}: ROS loop (composed), shipped gains", file=sys.stderr)
             ros = compare(config, laws, [], scratch / example / "ros", ros=True, composed=True,
                           with_figures=False)
-            ros_rows = {o.law: summary_row(o, cfg) for o in ros}
+            ros_rows = {o.law: summary_row(o) for o in ros}
         table = ["| controller | paper | printed gains (offline) | shipped gains (offline) "
                  "| shipped gains (ROS loop) |",
                  "|---|---|---|---|---|"]
@@ -215,7 +217,7 @@ def main() -> int:
             key = f"{law}{' (printed gains)' if extra else ''}"
             outs = compare(config, [law], [*zero, *extra], scratch / example / f"xhat0-{law}",
                            with_figures=False)
-            unmatched[key] = summary_row(outs[0], cfgmod.load(ROOT / config, [*zero, *extra]))
+            unmatched[key] = summary_row(outs[0])
         sc = next(o for o in shipped if o.law == "sccdc")
         est = []
         if sc.result is not None:
@@ -229,6 +231,8 @@ def main() -> int:
         claims[example] = {"rows": rows, "unmatched": unmatched, "estimation": est}
 
         print(f"== {example}: sweep of {args.sweep_runs} SCCDC runs", file=sys.stderr)
+        shutil.rmtree(docs / example / "sweep", ignore_errors=True)  # a sweep appends to runs.jsonl
+        (docs / example / "sweep").mkdir(parents=True)
         sweeps[example] = sweep(config, [], "sccdc", args.sweep_runs, 1, default_workers(),
                                 docs / example / "sweep")
 

@@ -291,7 +291,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             (out / name).unlink(missing_ok=True)  # the summary of the runs so far is remade from them
     else:
         out = fresh_dir(args.out, "--out") if args.out else new_run_dir(default)
-    doc = sweep(args.config, list(args.sets), law, args.runs, args.seed, workers, out, resume=args.resume)
+    eng = _engine(args, workers)
+    try:
+        doc = sweep(args.config, list(args.sets), law, args.runs, args.seed, workers, out, resume=args.resume,
+                    engine=eng)
+    finally:
+        eng.close()
     pct = ", ".join(f"p{k} = {v:.4g}" for k, v in doc["min_margin_percentiles"].items() if k in ("0", "5", "50"))
     print(f"sccdc sweep {args.config} --controller {law} --runs {args.runs} --seed {args.seed}: "
           f"{doc['wall_s']:.1f} s on {doc['engine']}")
@@ -318,6 +323,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0 if doc["runs_with_violations"] == 0 and doc["errors"] == 0 else 1
 
 
+def _engine(args: argparse.Namespace, workers: int) -> Any:
+    """The engine of ``--scheduler`` (a Dask cluster) or of ``--workers`` local processes."""
+    from .cluster import engine
+
+    if args.scheduler and args.workers:
+        raise InputError("--workers and --scheduler: with a cluster its workers run the tasks; give one of them")
+    return engine(args.scheduler, workers)
+
+
 def cmd_tune(args: argparse.Namespace) -> int:
     from .sweep import default_workers
     from .tune import check_resume, parse_fix, tune
@@ -326,6 +340,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     workers = args.workers or cpus
     if not 1 <= workers <= cpus:
         raise InputError(f"--workers {workers}: this machine has {cpus} CPUs for this process; expected 1 to {cpus}")
+    eng = _engine(args, workers)
     if args.u_max is not None and not (math.isfinite(args.u_max) and args.u_max > 0):
         raise InputError(f"--u-max {args.u_max!r}: expected a finite limit > 0")
     default = Path(f"out/tune-{Path(args.config).stem}")
@@ -336,7 +351,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         out = fresh_dir(args.out, "--out") if args.out else new_run_dir(default)
     doc = tune(args.config, list(args.sets), out, trials=args.trials, timeout_s=args.timeout, workers=workers,
                seed=args.seed, robust=args.robust, fixed=parse_fix(args.fix), u_max=args.u_max,
-               resume=args.resume, sampler=args.sampler)
+               resume=args.resume, sampler=args.sampler, engine=eng)
     print(f"sccdc tune {args.config}: {doc['trials']} trials ({doc['feasible_trials']} feasible) in "
           f"{doc['wall_s']:.0f} s on {doc['engine']}, {doc['robust_draws']} robust draws")
     start = doc["start"]
@@ -487,6 +502,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="a new or empty directory (default: out/sweep-<config>-<law>/<date>-<time>)")
     p.add_argument("--resume", action="store_true", help="continue the sweep in --out: rerun only the seeds not "
                                                          "in its runs.jsonl")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster: tcp://HOST:PORT of its scheduler, "
+                                                          "or local (a LocalCluster on this machine); docs/cluster.md")
     p.set_defaults(func=cmd_sweep)
     p = command("tune", "search SCCDC gains that keep the constraints, respect the actuator and track best; exit 0 "
                         "with feasible gains, 1 when none was found in the budget")
@@ -502,6 +519,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sampler", choices=("tpe", "random"), default="tpe", help="Optuna sampler (default tpe)")
     p.add_argument("--out", help="a new or empty directory (default: out/tune-<config>/<date>-<time>)")
     p.add_argument("--resume", action="store_true", help="continue the study in --out (its study.db)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="evaluate trials on a Dask cluster: tcp://HOST:PORT, or "
+                                                          "local; the study stays here (docs/cluster.md)")
     p.set_defaults(func=cmd_tune)
     p = command("params", "list every parameter with its range")
     p.add_argument("--markdown", action="store_true", help=f"as the Markdown table of {PARAMS_DOC}")

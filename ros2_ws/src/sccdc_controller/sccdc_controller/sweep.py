@@ -22,15 +22,16 @@ import json
 import os
 import shlex
 import time
-from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from array import array
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .app import Progress, worker_init
+from .app import Progress
+from .cluster import DaskEngine, LocalEngine
 from .core import config as cfgmod
 from .core.config import LawName
 from .core.draws import draw, draw_loop
@@ -100,36 +101,6 @@ def run_draw(task: SweepTask, seed: int) -> dict[str, Any]:
         u_saturated_s=m["u_saturated_s"],
     )
     return row
-
-
-# ------------------------------------------------------------------------------------
-# engines
-# ------------------------------------------------------------------------------------
-class LocalEngine:
-    """``--workers`` processes of this machine, at most ``2 x workers`` runs in flight."""
-
-    def __init__(self, workers: int) -> None:
-        self.workers = workers
-        self.name = f"{workers} local process{'es' if workers > 1 else ''}"
-
-    def run(self, task: SweepTask, seeds: Iterable[int]) -> Iterator[dict[str, Any]]:
-        if self.workers <= 1:
-            for seed in seeds:
-                yield run_draw(task, seed)
-            return
-        with ProcessPoolExecutor(max_workers=self.workers, initializer=worker_init) as pool:
-            it = iter(seeds)
-            flight: set[Future[dict[str, Any]]] = set()
-            for seed in it:
-                flight.add(pool.submit(run_draw, task, seed))
-                if len(flight) >= 2 * self.workers * 8:
-                    done, flight = wait(flight, return_when=FIRST_COMPLETED)
-                    for f in done:
-                        yield f.result()
-            while flight:
-                done, flight = wait(flight, return_when=FIRST_COMPLETED)
-                for f in done:
-                    yield f.result()
 
 
 def default_workers() -> int:
@@ -202,6 +173,9 @@ def sweep(config_path: str, sets: list[str], law: LawName, runs: int, seed: int,
                              + "; ".join(f"{f.condition}: {f.message}" for f in static_errors))
     task = SweepTask(Path(config_path).read_text(encoding="utf-8"), config_path, tuple(sets), law)
     eng = engine or LocalEngine(w)
+    rerun = ["bin/sccdc", "sweep", config_path, *cfgmod.set_args(sets), "--controller", law, "--runs", "1", "--seed"]
+    # short runs go to a cluster in batches: a Dask task costs about a millisecond of its own
+    batch = 1 if round(cfg.sweep.duration_s / cfg.dt_s) >= 5000 else 10
     results = out / RESULTS
     done = _done_seeds(results, seed, seed + runs) if resume else set()
     todo = (s for s in range(seed, seed + runs) if s not in done)
@@ -209,8 +183,13 @@ def sweep(config_path: str, sets: list[str], law: LawName, runs: int, seed: int,
     progress = Progress("sweep", runs, " runs")
     bad = 0
     count = len(done)
+    runs_of = eng.run(run_draw, task, todo, batch) if isinstance(eng, DaskEngine) else eng.run(run_draw, task, todo)
     with results.open("a", encoding="utf-8") as f:
-        for row in eng.run(task, todo):
+        for s, out_row in runs_of:
+            # a run that raised: said with its seed and the command that reruns it; the sweep goes on
+            row = out_row if "internal_error" not in out_row else {
+                "seed": s, "error": f"internal error: {out_row['internal_error']}",
+                "rerun": shlex.join([*rerun, str(s)])}
             f.write(json.dumps(row) + "\n")
             f.flush()
             count += 1
@@ -219,6 +198,8 @@ def sweep(config_path: str, sets: list[str], law: LawName, runs: int, seed: int,
                 on_row(row)
             progress(count, f"{bad} with violations")
     progress.close()
+    if engine is None:
+        eng.close()
     wall = time.perf_counter() - start
     doc = summarize(results, config_path, sets, law, runs, seed, eng.name, wall, len(done), cfg.n)
     doc["figures"] = []
@@ -233,10 +214,10 @@ def sweep(config_path: str, sets: list[str], law: LawName, runs: int, seed: int,
     return doc
 
 
-def _pct(values: list[float]) -> dict[str, float]:
-    if not values:
+def _pct(values: Sequence[float]) -> dict[str, float]:
+    if not len(values):
         return {}
-    arr = np.asarray(values, dtype=float)
+    arr = np.frombuffer(values, dtype=float) if isinstance(values, array) else np.asarray(values, dtype=float)
     return {str(p): float(np.percentile(arr, p)) for p in (0, 1, 5, 25, 50, 75, 95, 99, 100)}
 
 
@@ -248,10 +229,11 @@ def summarize(results: Path, config_path: str, sets: list[str], law: LawName, ru
     refusals: list[dict[str, Any]] = []
     error_rows: list[dict[str, Any]] = []
     worst: dict[str, Any] | None = None
-    mins: list[float] = []
-    per_state: list[list[float]] = [[] for _ in range(n)]
-    steady: list[float] = []
-    umax: list[float] = []
+    # 8 bytes a value, not a Python float's 32: a 10^6-run summary holds a few tens of MB
+    mins = array("d")
+    per_state = [array("d") for _ in range(n)]
+    steady = array("d")
+    umax = array("d")
     saturated = 0
     for r in read_rows(results, seed, seed + runs):
         if r.get("refused"):
@@ -264,7 +246,7 @@ def summarize(results: Path, config_path: str, sets: list[str], law: LawName, ru
         if "error" in r:
             errors += 1
             if len(error_rows) < 10:
-                error_rows.append({"seed": r["seed"], "error": r["error"]})
+                error_rows.append({"seed": r["seed"], "error": r["error"], "rerun": r.get("rerun")})
             continue
         ran += 1
         violated += bool(r["violations"])

@@ -10,7 +10,7 @@ most of it infeasible, and constraints must steer the search; Optuna's CMA-ES sa
 no constraints support and adapts slowly with 8-16 dimensions of very different scales.
 
 The study runs ask/tell: this process asks Optuna for trials and an engine evaluates them
-(``--workers`` local processes, or a Dask cluster with ``--scheduler``), each trial a pure
+(``--workers`` local processes, or a Dask cluster with ``--scheduler``: :mod:`.cluster`), each trial a pure
 function of (config, values, seeds). The study lives in ``DIR/study.db`` (SQLite), so
 ``--resume`` continues it and another process can share it. Outputs: ``tuned.yaml`` (the
 input params file with the tuned values, every other line kept), ``summary.json``,
@@ -22,15 +22,16 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .app import Progress, worker_init
+from .app import Progress
+from .cluster import LocalEngine
 from .core import config as cfgmod
 from .core.errors import BadResultError, InputError
 from .core.feasibility import check
@@ -96,30 +97,6 @@ def run_trial(task: TuneTask, x: dict[str, float] | None, best: float | None) ->
     if ev.metrics is not None:  # what the study keeps of a run: its figures, not its series
         ev.metrics = {k: ev.metrics[k] for k in ("tracking_error", "u_max_abs", "states", "barrier_crossed", "ok")}
     return ev
-
-
-class LocalPool:
-    """``workers`` local processes (or this one, for one worker)."""
-
-    def __init__(self, workers: int) -> None:
-        self.workers = workers
-        self.name = f"{workers} local process{'es' if workers > 1 else ''}"
-        self.pool = ProcessPoolExecutor(max_workers=workers, initializer=worker_init) if workers > 1 else None
-
-    def submit(self, task: TuneTask, x: dict[str, float], best: float | None) -> Future[Evaluation]:
-        if self.pool is not None:
-            return self.pool.submit(run_trial, task, x, best)
-        fut: Future[Evaluation] = Future()
-        fut.set_result(run_trial(task, x, best))
-        return fut
-
-    def wait_any(self, futures: set[Future[Evaluation]]) -> set[Future[Evaluation]]:
-        done, _ = wait(futures, return_when=FIRST_COMPLETED)
-        return done
-
-    def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(cancel_futures=True)
 
 
 def _optuna() -> Any:
@@ -223,27 +200,36 @@ def tune(config_path: str, sets: Sequence[str], out: Path, *, trials: int, timeo
     x0 = _start_point(cfg, loop, space)
     if not resume and x0 is not None:
         study.enqueue_trial(x0, user_attrs={"start": True})
-    eng = engine or LocalPool(workers)
+    eng = engine or LocalEngine(workers)
+    slots = max(1, getattr(eng, "workers", workers))  # trials in flight: one per worker of the engine
     done_before = len(study.trials)
     progress = Progress("tune", trials, " trials")
     dist = _distributions(space.dims)
     begin = time.monotonic()
     best = _best_value(study)
     feasible = sum(1 for _ in feasible_trials(study))
-    in_flight: dict[Future[Evaluation], Any] = {}
+    in_flight: dict[Any, Any] = {}
     told = pruned = 0
     failures: Counter[str] = Counter()
     try:
         while told < trials:
             out_of_time = timeout_s is not None and time.monotonic() - begin > timeout_s
-            while not out_of_time and len(in_flight) < workers and told + len(in_flight) < trials:
+            while not out_of_time and len(in_flight) < slots and told + len(in_flight) < trials:
                 trial = study.ask(dist)
-                in_flight[eng.submit(task, dict(trial.params), best)] = trial
+                in_flight[eng.submit(run_trial, task, dict(trial.params), best)] = trial
             if not in_flight:
                 break
             for fut in eng.wait_any(set(in_flight)):
                 trial = in_flight.pop(fut)
-                ev = fut.result()
+                ev = eng.result(fut)
+                if not isinstance(ev, Evaluation):  # the trial raised: told as failed, the study goes on
+                    optuna = _optuna()
+                    trial.set_user_attr("reason", f"internal error: {ev.get('internal_error')}"[:300])
+                    study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                    told += 1
+                    failures["internal error"] += 1
+                    print(f"tune: trial {trial.number + 1} raised {ev.get('internal_error')}", file=sys.stderr)
+                    continue
                 _tell(study, trial, ev)
                 told += 1
                 if ev.feasible and ev.extra.get("pruned"):
