@@ -266,8 +266,9 @@ def test_controller_closes_the_loop_on_a_hand_written_joint_state_publisher(stac
     send(steps, q, qd, names=["shoulder"])  # the mapped joint missing
     send(steps, q, qd, velocity=[])  # the mapped field missing
     send(steps, math.nan, qd)
-    _spin(ex, lambda: ctrl.state_gate.counters.rejected_total >= rejected + 3)
-    assert eso.state_gate.counters.rejected_total >= 3
+    # both nodes must have seen all three before the count is read (the ESO may lag the controller)
+    _spin(ex, lambda: ctrl.state_gate.counters.rejected_total >= rejected + 3
+          and eso.state_gate.counters.rejected_total >= 3)
     for _ in range(50):
         ex.spin_once(timeout_sec=0.01)
     assert len(got) == before
@@ -295,3 +296,21 @@ def test_a_mujoco_run_over_ros_records_joint_states_and_float64_commands_that_de
     assert [js.effort[0] for js in joints[1:]] == [float(c.data[0]) for c in commands[:-1]]
     run = json.loads((bag / "run.json").read_text())
     assert run["config"] == str(PENDULUM)
+
+
+def test_a_real_time_controller_matches_a_broadcasters_joint_states_without_a_deadline(
+        stack: Callable[..., Any]) -> None:
+    """joint_state_broadcaster offers no deadline: requesting one would leave the topic unmatched."""
+    from builtin_interfaces.msg import Time
+    from sensor_msgs.msg import JointState
+
+    ex, (eso, ctrl, robot) = stack(["timing.mode:=realtime"])
+    pub = robot.create_publisher(JointState, "joint_states", 10)  # a default profile: no deadline offered
+    msg = JointState(name=["hinge"], position=[0.0], velocity=[0.0])
+    msg.header.stamp = Time(sec=1)
+
+    def delivered() -> bool:
+        pub.publish(msg)
+        return ctrl.state_gate.counters.accepted >= 1 and eso.state_gate.counters.accepted >= 1
+
+    _spin(ex, delivered)

@@ -118,9 +118,11 @@ class DaskEngine:
 
             from distributed import Client, LocalCluster
 
-            # distributed logs its reconnect attempts with tracebacks; the study says what happened
-            for name in ("distributed", "tornado"):
-                logging.getLogger(name).setLevel(logging.CRITICAL)
+            # distributed logs its reconnect attempts with tracebacks; the command says what happened.
+            # Its config gives child loggers (distributed.client) their own level, so set each one.
+            for name in [*logging.root.manager.loggerDict, "distributed", "tornado"]:
+                if name.split(".")[0] in ("distributed", "tornado"):
+                    logging.getLogger(name).setLevel(logging.CRITICAL)
         except ImportError as exc:
             raise InputError(f"--scheduler needs the distributed package, which does not import: {exc}") from None
         self.address = address
@@ -180,7 +182,8 @@ class DaskEngine:
             return {"internal_error": f"{type(exc).__name__}: {exc}"[:500]}
 
     def _lost(self, exc: BaseException) -> RunError:
-        return RunError(f"the Dask scheduler at {self.address} went away ({type(exc).__name__}: {exc}); what "
+        first = (str(exc).strip().splitlines() or [""])[0][:200]
+        return RunError(f"the Dask scheduler at {self.address} went away ({type(exc).__name__}: {first}); what "
                         "was written so far is kept: rerun with --resume to continue")
 
     def run(self, fn: Callable[..., Any], task: Any, items: Iterable[Any], batch: int = 1

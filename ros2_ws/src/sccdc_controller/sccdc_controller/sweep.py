@@ -203,8 +203,11 @@ def sweep(config_path: str, sets: list[str], law: LawName, runs: int, seed: int,
     wall = time.perf_counter() - start
     doc = summarize(results, config_path, sets, law, runs, seed, eng.name, wall, len(done), cfg.n)
     doc["figures"] = []
-    margins = np.array([[np.nan if v is None else v for v in r["margins"]] for r in
-                        read_rows(results, seed, seed + runs) if r.get("margins")], dtype=float).reshape(-1, cfg.n)
+    flat = array("d")  # every run's per-state margins, 8 bytes each (a 10^6-run study: 16 MB at n = 2)
+    for r in read_rows(results, seed, seed + runs):
+        if r.get("margins"):
+            flat.extend(np.nan if v is None else v for v in r["margins"][:cfg.n])
+    margins = np.frombuffer(flat, dtype=float).reshape(-1, cfg.n) if len(flat) else np.zeros((0, cfg.n))
     if len(margins):
         from .plots import sweep_margins
 

@@ -76,8 +76,10 @@ class ControllerNode(common.StackNode):
         qos = common.watched_qos(cfg)
         self.joint_reader = JointStateReader(cfg) if cfg.interface.state == "joint_state" else None
         if self.joint_reader is not None:
-            self.state_sub = self.create_subscription(JointState, topics.JOINT_STATES, self.on_joint_state, qos,
-                                                      event_callbacks=events.get(topics.STATE))
+            # a robot's joint_state_broadcaster offers no deadline or liveliness: requesting them
+            # would leave its joint_states unmatched, so here the watchdog goes by arrival times
+            self.state_sub = self.create_subscription(JointState, topics.JOINT_STATES, self.on_joint_state,
+                                                      common.STACK_QOS)
         else:
             self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, qos,
                                                       event_callbacks=events.get(topics.STATE))
