@@ -121,6 +121,24 @@ def test_sweep_draws_are_reproducible_by_seed_and_mismatch_only_the_plant(tmp_pa
             assert value == cfg.plant.constants[name]
 
 
+def test_a_resumed_sweep_reruns_only_what_is_missing_and_equals_an_uninterrupted_one(tmp_path: Path) -> None:
+    config = str(EXAMPLES / "example1.yaml")
+    sets = ["sweep.duration_s=0.2"]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    whole.mkdir()
+    cut.mkdir()
+    sweep(config, sets, "sccdc", 4, 1, 1, whole)
+    lines = (whole / "runs.jsonl").read_text().splitlines()
+    # as a kill leaves it: two whole rows, the third cut mid-line
+    (cut / "runs.jsonl").write_text(lines[0] + "\n" + lines[1] + "\n" + lines[2][: len(lines[2]) // 2])
+    doc = sweep(config, sets, "sccdc", 4, 1, 1, cut, resume=True)
+    assert doc["resumed_from_disk"] == 2
+    text = (cut / "runs.jsonl").read_text().splitlines()
+    assert text[2] == lines[2][: len(lines[2]) // 2]  # the cut line stays (readers skip it)
+    rerun = {r["seed"]: r for r in map(json.loads, text[:2] + text[3:])}  # none glued to the cut line
+    assert len(text) == 5 and rerun == _rows(whole)
+
+
 def test_sweep_refuses_initial_states_outside_the_feasible_set_naming_the_condition_and_numbers(
         tmp_path: Path) -> None:
     # x1(0) = 0.55 puts |z1(0)| = 0.55 beyond L1 = 0.5: condition (2) fails, the run is refused

@@ -145,8 +145,12 @@ def mujoco_section(scratch: Path, docs: Path, runs: int) -> list[str]:
 SCALE_BEGIN, SCALE_END = "<!-- scale:begin -->", "<!-- scale:end -->"
 
 
-def scale_section(docs: Path, runs: int) -> list[str]:
-    """10^4-run SCCDC sweeps of both examples on a Dask LocalCluster (the scale-out engine)."""
+def scale_section(docs: Path, runs: int, resume: bool = False) -> list[str]:
+    """10^4-run SCCDC sweeps of both examples on a Dask LocalCluster (the scale-out engine).
+
+    With ``resume``, the runs an interrupted earlier invocation left in out/ are kept (``sweep --resume``)
+    and the table says how many; the rate is then over the runs this invocation ran.
+    """
     from sccdc_controller.cluster import DaskEngine
     from sccdc_controller.sweep import sweep
 
@@ -154,12 +158,13 @@ def scale_section(docs: Path, runs: int) -> list[str]:
     for example in ("example1", "example2"):
         # every run's row stays in out/ (10 MB for 10^4 runs); docs get the summary and its figure
         where = ROOT / "out" / "reproduce-scale" / example
-        shutil.rmtree(where, ignore_errors=True)
-        where.mkdir(parents=True)
+        if not resume:
+            shutil.rmtree(where, ignore_errors=True)
+        where.mkdir(parents=True, exist_ok=True)
         print(f"== {example}: sweep of {runs} SCCDC runs on a Dask LocalCluster", file=sys.stderr)
         eng = DaskEngine("local")
         try:
-            doc = sweep(f"config/{example}.yaml", [], "sccdc", runs, 1, None, where, engine=eng)
+            doc = sweep(f"config/{example}.yaml", [], "sccdc", runs, 1, None, where, resume=resume, engine=eng)
         finally:
             eng.close()
         keep = docs / example / f"sweep-{runs}"
@@ -173,18 +178,25 @@ def scale_section(docs: Path, runs: int) -> list[str]:
            f"({platform.node()}, 2 vCPUs): `bin/sccdc sweep config/exampleN.yaml --runs {runs} --scheduler local`, "
            "the same draws as above continued to more seeds; the claim to check is zero SCCDC violations.", "",
            "| example | runs | refused | runs with violations | barrier crossings | smallest margin p0 / p1 / p50 | "
-           "steady error p50 / p100 | engine | wall time |", "|---|---|---|---|---|---|---|---|---|"]
+           "steady error p50 / p100 | engine | wall time | runs/s |", "|---|---|---|---|---|---|---|---|---|---|"]
     for example, doc in rows:
         p = doc["min_margin_percentiles"]
         st = doc["steady_error_percentiles"]
         out.append(f"| {example} | {doc['runs']} | {doc['refused']} | {doc['runs_with_violations']} | "
                    f"{doc['barrier_crossings']} | {p.get('0', float('nan')):.3f} / {p.get('1', float('nan')):.3f} / "
                    f"{p.get('50', float('nan')):.3f} | {fmt(st.get('50'))} / {fmt(st.get('100'))} | {doc['engine']} | "
-                   f"{doc['wall_s']:.0f} s |")
+                   f"{doc['wall_s']:.0f} s{wall_note(doc)} | "
+                   f"{(doc['runs'] - doc['resumed_from_disk']) / doc['wall_s']:.2f} |")
     out += ["", f"Summaries and histograms: `docs/exampleN/sweep-{runs}/`; every run's row in "
             f"`out/reproduce-scale/exampleN/runs.jsonl` of the machine that ran it.", "",
             SCALE_END]
     return out
+
+
+def wall_note(doc: dict[str, Any]) -> str:
+    """What a resumed sweep's wall time leaves out."""
+    n = doc.get("resumed_from_disk", 0)
+    return f" for {doc['runs'] - n} runs (+{n} kept from an interrupted earlier invocation)" if n else ""
 
 
 def replace_section(path: Path, begin: str, end: str, section: list[str]) -> None:
@@ -204,6 +216,8 @@ def main() -> int:
     ap.add_argument("--mujoco-runs", type=int, default=200)
     ap.add_argument("--no-ros", action="store_true", help="skip the ROS loop column")
     ap.add_argument("--scale-runs", type=int, default=10_000)
+    ap.add_argument("--resume", action="store_true",
+                    help="--only scale: keep the runs an interrupted invocation left in out/reproduce-scale")
     ap.add_argument("--only", choices=("mujoco", "scale"),
                     help="regenerate one section of docs/reproduction.md in place (the full run includes both)")
     args = ap.parse_args()
@@ -218,7 +232,7 @@ def main() -> int:
         print("docs/reproduction.md: MuJoCo section written", file=sys.stderr)
         return 0
     if args.only == "scale":
-        replace_section(doc_path, SCALE_BEGIN, SCALE_END, scale_section(ROOT / "docs", args.scale_runs))
+        replace_section(doc_path, SCALE_BEGIN, SCALE_END, scale_section(ROOT / "docs", args.scale_runs, args.resume))
         print("docs/reproduction.md: scale section written", file=sys.stderr)
         return 0
 

@@ -206,8 +206,10 @@ def new_run_dir(base: str | Path) -> Path:
 class Progress:
     """A progress line: live on a terminal, a line per tenth of the work otherwise."""
 
-    def __init__(self, what: str, total: float, unit: str = "", stream: TextIO | None = None) -> None:
+    def __init__(self, what: str, total: float, unit: str = "", stream: TextIO | None = None,
+                 already: float = 0.0) -> None:
         self.what = what
+        self.already = already  # done before this process started (a resume): not in the rate
         self.total = total
         self.unit = unit
         self.stream = stream or sys.stderr
@@ -227,7 +229,7 @@ class Progress:
             return
         self.last_draw = now
         elapsed = now - self.start
-        rate = done / elapsed if elapsed > 0 else 0.0
+        rate = (done - self.already) / elapsed if elapsed > 0 else 0.0
         text = (f"  {self.what}: {done:,.6g} / {self.total:,.6g}{self.unit} ({100 * frac:5.1f} %), "
                 f"{rate:,.3g}{self.unit}/s, {elapsed:.0f} s{(', ' + extra) if extra else ''}")
         if self.tty:

@@ -128,6 +128,14 @@ def check_args(runs: int, seed: int, workers: int | None) -> int:
 RESULTS = "runs.jsonl"
 
 
+def _ends_mid_line(path: Path) -> bool:
+    with path.open("rb") as f:
+        if f.seek(0, 2) == 0:
+            return False
+        f.seek(-1, 2)
+        return f.read(1) != b"\n"
+
+
 def _done_seeds(path: Path, lo: int, hi: int) -> set[int]:
     done: set[int] = set()
     if not path.exists():
@@ -180,11 +188,13 @@ def sweep(config_path: str, sets: list[str], law: LawName, runs: int, seed: int,
     done = _done_seeds(results, seed, seed + runs) if resume else set()
     todo = (s for s in range(seed, seed + runs) if s not in done)
     start = time.perf_counter()
-    progress = Progress("sweep", runs, " runs")
+    progress = Progress("sweep", runs, " runs", already=len(done))
     bad = 0
     count = len(done)
     runs_of = eng.run(run_draw, task, todo, batch) if isinstance(eng, DaskEngine) else eng.run(run_draw, task, todo)
     with results.open("a", encoding="utf-8") as f:
+        if _ends_mid_line(results):
+            f.write("\n")  # a kill cut the last row: the next must not be glued to it
         for s, out_row in runs_of:
             # a run that raised: said with its seed and the command that reruns it; the sweep goes on
             row = out_row if "internal_error" not in out_row else {
