@@ -189,6 +189,8 @@ def scale_section(docs: Path, runs: int, resume: bool = False) -> list[str]:
                    f"{(doc['runs'] - doc['resumed_from_disk']) / doc['wall_s']:.2f} |")
     out += ["", f"Summaries and histograms: `docs/exampleN/sweep-{runs}/`; every run's row in "
             f"`out/reproduce-scale/exampleN/runs.jsonl` of the machine that ran it.", "",
+            *(f"![{example}: smallest margin of each state over {runs:,} runs](exampleN/sweep-{runs}/sweep_margins.png)"
+              .replace("exampleN", example) for example, _ in rows), "",
             SCALE_END]
     return out
 
