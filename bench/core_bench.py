@@ -74,7 +74,7 @@ def main() -> int:
             law_args = ((0.1,), x, q, loop.law.params)
             floor = per_call_ns(floor_fn, law_args)
             law = per_call_ns(loop.law.fn, law_args)
-            eso = per_call_ns(loop.eso_step, (x, x, (0.0,), q, loop.constants))
+            eso = per_call_ns(loop.observers.step, (x, x, (0.0,), q, loop.constants))
             row = {"n": n, "nodes": d.node_count(), "derive_s": d.derive_s, "cached_load_s": d2.derive_s,
                    "floor_ns": floor, "eso_ns": eso, "sccdc_ns": law, "sccdc_over_floor": law / floor}
             rows["orders"].append(row)

@@ -104,7 +104,7 @@ def per_step(orders: range) -> list[dict[str, Any]]:
         law_args = ((0.1,), x, q, p)
         floor = per_call_ns(floor_fn, law_args)
         ours = per_call_ns(loop.law.fn, law_args)
-        eso = per_call_ns(loop.eso_step, (x, x, (0.0,), q, loop.constants))
+        eso = per_call_ns(loop.observers.step, (x, x, (0.0,), q, loop.constants))
         start = time.perf_counter()
         native = d.compile("native")
         compile_s = time.perf_counter() - start
@@ -186,7 +186,7 @@ def solve_ivp_loop(loop: Any, steps: int) -> float:
         ctrl.advance(t, x, dt)
         sol = solve_ivp(rhs, (t, t + dt), x, args=(u,), rtol=1e-9, atol=1e-12)
         xn = tuple(float(v) for v in sol.y[:, -1])
-        q = loop.eso_step(x, xn, (u,), q, consts)
+        q = loop.observers.step(x, xn, (u,), q, consts)
         x = xn
     return steps / (time.perf_counter() - start)
 
@@ -372,6 +372,8 @@ def main() -> int:
         doc = {**last, "rerun": {**last.get("rerun", {}), **{name: doc["date"] for name in only}}}
     for name in only:
         doc[name] = sections[name]()
+        # kept as each section ends: a later section that fails can be rerun alone with --only
+        (ROOT / "docs" / "performance.json").write_text(json.dumps(doc, indent=2) + "\n")
     doc["wall_s"] = time.time() - started if not args.only else doc.get("wall_s", 0.0)
     (ROOT / "docs" / "performance.json").write_text(json.dumps(doc, indent=2) + "\n")
     from perf_report import write_report

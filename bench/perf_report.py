@@ -91,14 +91,15 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           "| rate, processes | cycles | late | late per 10^5 | jitter p50 / p99 ms | latency p50 / p99 ms | "
           "safe-mode entries | samples without status |", "|---|---|---|---|---|---|---|---|"]
     for rt in doc["realtime"]:
-        L.append(f"| {rt['label']} | {rt['cycles']} | {rt['late']} | {rt['late_per_1e5']:.0f} | "
+        label = rt["label"].replace("|", "\\|")  # the layout's separators, inside a table cell
+        L.append(f"| {label} | {rt['cycles']} | {rt['late']} | {rt['late_per_1e5']:.0f} | "
                  f"{rt['jitter_p50_ms']:.3f} / {rt['jitter_p99_ms']:.3f} | {rt['latency_p50_ms']:.3f} / "
                  f"{rt['latency_p99_ms']:.3f} | {rt['safe_mode_entries']} | {rt['samples_without_status']} |")
     one, five = doc["realtime"][0], doc["realtime"][1]
     period = 1e3 * one["dt_s"]
     L += ["", "Jitter: the plant's sample stamps against the period; latency: the plant's clock from taking sample "
           "k to receiving its command; late: the command for sample k arrived after sample k+1 was taken.", "",
-          f"- Target: 1 kHz, plant | ESO + controller | recorder: zero late in 10^5, p99 jitter under 10 % of the "
+          f"- Target: 1 kHz, plant \\| ESO + controller \\| recorder: zero late in 10^5, p99 jitter under 10 % of the "
           f"period, p99 latency under 0.5 ms — "
           f"{_verdict(one['late'] == 0 and one['jitter_p99_ms'] < 0.1 * period and one['latency_p99_ms'] < 0.5)} "
           f"({one['late']} late, jitter p99 {one['jitter_p99_ms']:.3f} ms, latency p99 "
@@ -125,8 +126,9 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
             L.append(f"| `{r['function']}` | {r['calls_per_cycle']:.1f} | {r['tottime_s']:.3f} | "
                      f"{100 * r['tottime_s'] / prof['total_s']:.0f} % |")
         if prof.get("recorder_on_message_cumtime_s"):
-            L += ["", f"The recorder's callback (deserializing every message to audit its sequence number, "
-                  f"then writing it) takes {prof['recorder_on_message_cumtime_s']:.2f} s of it "
+            L += ["", f"The recorder's callback (reading stamp and sequence numbers from the raw CDR at "
+                  f"their fixed offsets, auditing them, writing the bytes as they came) takes "
+                  f"{prof['recorder_on_message_cumtime_s']:.2f} s of it "
                   f"({100 * prof['recorder_on_message_cumtime_s'] / prof['total_s']:.0f} %)."]
         L.append("")
     path.write_text("\n".join(L) + "\n", encoding="utf-8")

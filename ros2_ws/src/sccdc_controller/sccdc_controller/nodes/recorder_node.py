@@ -70,6 +70,7 @@ class RecorderNode(common.StackNode):
         self.counts = {t: 0 for t in self.recorded}
         self.answered: dict[str, int] = {t: -1 for t in self.loop}
         self.failure = ""
+        self.last_joint_states = b""
         self.stops: list[dict[str, Any]] = []
         self.untrusted: dict[str, dict[str, Any]] = {}
         self.finished = False
@@ -163,6 +164,12 @@ class RecorderNode(common.StackNode):
                     self.failure = str(msg.failure)
         elif topic == topics.STOP:
             self.on_stop(data)
+        elif topic == topics.JOINT_STATES and not self.realtime:
+            # no sequence number in a JointState: in lockstep its sim-time stamp makes each
+            # sample's bytes unique, so the same bytes again are the plant's retransmission
+            if data == self.last_joint_states:
+                return
+            self.last_joint_states = data
         # one time base per bag: sim time in lockstep (a message's log time is its sample's time;
         # /clock is recorded), the receive time in real time, as rosbag2 records
         log_ns = time.time_ns() if self.realtime else (stamp_ns if stamp_ns >= 0 else round(self.last_t_s * 1e9))
