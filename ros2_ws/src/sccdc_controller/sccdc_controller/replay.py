@@ -18,6 +18,8 @@ from .core.errors import BagError, InputError
 
 #: how long replay waits for subscribers before it publishes anyway
 DISCOVERY_S = 5.0
+#: longest wait at the end for subscribers to acknowledge what was published [s]
+ACK_WAIT_S = 10.0
 
 
 def message_classes() -> dict[str, Any]:
@@ -86,6 +88,13 @@ def replay(path: str | Path, topics: Sequence[str] | None, rate: float) -> int:
                     time.sleep(delay)
             pubs[topic].publish(data)
             count += 1
+        # reliable delivery ends with this process: what subscribers have not acknowledged yet
+        # would be lost on exit (seen unpaced, --rate 0), so wait for it, boundedly
+        from rclpy.duration import Duration
+
+        for topic, pub in pubs.items():
+            if pub.get_subscription_count() and not pub.wait_for_all_acked(Duration(seconds=ACK_WAIT_S)):
+                node.get_logger().warning(f"{topic}: not every message was acknowledged within {ACK_WAIT_S:g} s")
     finally:
         node.destroy_node()
         try_shutdown()
