@@ -333,14 +333,10 @@ def _engine(args: argparse.Namespace, workers: int) -> Any:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from .sweep import default_workers
+    from .sweep import check_workers
     from .tune import check_resume, parse_fix, tune
 
-    cpus = default_workers()
-    workers = args.workers or cpus
-    if not 1 <= workers <= cpus:
-        raise InputError(f"--workers {workers}: this machine has {cpus} CPUs for this process; expected 1 to {cpus}")
-    eng = _engine(args, workers)
+    workers = check_workers(args.workers)
     if args.u_max is not None and not (math.isfinite(args.u_max) and args.u_max > 0):
         raise InputError(f"--u-max {args.u_max!r}: expected a finite limit > 0")
     default = Path(f"out/tune-{Path(args.config).stem}")
@@ -349,9 +345,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
         check_resume(out)  # its summary, tuned.yaml and figures are remade from the whole study
     else:
         out = fresh_dir(args.out, "--out") if args.out else new_run_dir(default)
-    doc = tune(args.config, list(args.sets), out, trials=args.trials, timeout_s=args.timeout, workers=workers,
-               seed=args.seed, robust=args.robust, fixed=parse_fix(args.fix), u_max=args.u_max,
-               resume=args.resume, sampler=args.sampler, engine=eng)
+    eng = _engine(args, workers)  # after the checks above: a refused command starts no cluster
+    try:
+        doc = tune(args.config, list(args.sets), out, trials=args.trials, timeout_s=args.timeout,
+                   workers=workers, seed=args.seed, robust=args.robust, fixed=parse_fix(args.fix),
+                   u_max=args.u_max, resume=args.resume, sampler=args.sampler, engine=eng)
+    finally:
+        eng.close()
     print(f"sccdc tune {args.config}: {doc['trials']} trials ({doc['feasible_trials']} feasible) in "
           f"{doc['wall_s']:.0f} s on {doc['engine']}, {doc['robust_draws']} robust draws")
     start = doc["start"]

@@ -114,6 +114,11 @@ def check_args(runs: int, seed: int, workers: int | None) -> int:
     if not 0 <= seed <= MAX_SEED - runs:
         raise InputError(f"--seed {seed}: expected 0 to {MAX_SEED - runs} (the seeds S .. S + runs - 1 must be "
                          "non-negative 62-bit integers)")
+    return check_workers(workers)
+
+
+def check_workers(workers: int | None) -> int:
+    """``--workers`` (default: every CPU this process may use), checked against those CPUs."""
     cpus = default_workers()
     w = cpus if workers is None else workers
     if not 1 <= w <= cpus:

@@ -242,7 +242,8 @@ def tune(config_path: str, sets: Sequence[str], out: Path, *, trials: int, timeo
                 progress(told, f"best {best:.4g} ({feasible} feasible, {pruned} pruned)" if best is not None else
                          "no feasible trial yet")
     finally:
-        eng.close()
+        if engine is None:  # an engine passed in is its caller's to close, as in sweep()
+            eng.close()
     progress.close()
     wall = time.monotonic() - begin
     return _finish(study, cfg, config_path, text, task, out, start_eval, wall, failures, eng.name, sampler,
