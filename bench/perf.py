@@ -248,7 +248,7 @@ def ros_lockstep(cycles: int, repeats: int) -> dict[str, Any]:
 PINNED = ["realtime.cpu_plant=0", "realtime.cpu_control=1", "realtime.cpu_recorder=0", "realtime.fifo_priority=50"]
 
 
-def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool) -> dict[str, Any]:
+def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, handoff: bool = True) -> dict[str, Any]:
     """Real time (Example 2, started on its reference): the run's own ``realtime`` metrics.
 
     Jitter, latency and late commands are the plant's books (its wall clock at each tick
@@ -258,15 +258,16 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool) -
     from sccdc_controller import analysis, runner
 
     layout = " | ".join("+".join(g) for g in runner.process_groups(False, compose))
-    label = f"{1 / dt_s:g} Hz, {layout}{', pinned + SCHED_FIFO 50' if pinned else ''}"
+    label = (f"{1 / dt_s:g} Hz, {layout}{', pinned + SCHED_FIFO 50' if pinned else ''}"
+             f"{', estimate by topic' if not handoff and 'eso+controller' in layout else ''}")
     print(f"5. real time: {label}, {cycles} cycles", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
         sets = ["timing.mode=realtime", f"dt_s={dt_s}", "plant.x0=[0.0,1.5708,0.0]", *(PINNED if pinned else [])]
         runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", cycles * dt_s, dt_s, bag, sets,
-                         composed=False, quiet=True, stall_s=60.0, compose=compose)
+                         composed=False, quiet=True, stall_s=60.0, compose=compose, handoff=handoff)
         rt = analysis.realtime_section(bag, dt_s)
-    row = {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, **rt,
+    row = {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, "handoff": handoff, **rt,
            "late_per_1e5": (rt["late"] or 0) / max(1, rt["cycles"] or 1) * 1e5}
     print(f"   jitter p50 {rt['jitter_p50_ms']:.3f} / p99 {rt['jitter_p99_ms']:.3f} ms; latency p50 "
           f"{rt['latency_p50_ms']:.3f} / p99 {rt['latency_p99_ms']:.3f} ms; late {rt['late']} of {rt['cycles']}; "
@@ -308,7 +309,7 @@ def sweep_scaling(sizes: tuple[int, ...], duration_s: float) -> list[dict[str, A
 
 
 def profile_composed(cycles: int = 5000) -> dict[str, Any]:
-    """cProfile of the composed loop (Example 1, lockstep, recorder on): where a cycle goes."""
+    """cProfile of the composed loop (Example 1, lockstep, recorder on, estimate by call): where a cycle goes."""
     import pstats
 
     print(f"7. profile of the composed loop, {cycles} cycles (cProfile)", flush=True)
@@ -318,6 +319,7 @@ def profile_composed(cycles: int = 5000) -> dict[str, Any]:
         subprocess.run([sys.executable, "-m", "cProfile", "-o", str(prof), "-m", "sccdc_controller.nodes.composed",
                         "--ros-args", "--params-file", str(ROOT / "config" / "example1.yaml"),
                         "-p", f"duration_s:={cycles * 1e-4!r}", "-p", "lockstep.recorder:=true",
+                        "-p", "compose.handoff:=true",
                         "-p", f"bag.path:={bag}", "-p", f"bag.expect_samples:={cycles + 1}"],
                        env=env, check=True, capture_output=True, text=True, timeout=600)
         stats = pstats.Stats(str(prof))
@@ -358,6 +360,8 @@ def main() -> int:
         "realtime": lambda: [
             realtime(5000 if args.quick else 100_000, 1e-3, ("eso", "controller"), True),
             realtime(5000 if args.quick else 100_000, 2e-3, (), True),
+            # the in-process handoff's share, side by side: the control process with the estimate by topic
+            realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True, handoff=False),
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), False),
             realtime(2000 if args.quick else 20_000, 1e-3, (), False),
             realtime(1000 if args.quick else 4000, 5e-3, (), False)],

@@ -80,6 +80,15 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
                  f"{r.get('stack_eso_controller', float('nan')):.0f} | "
                  f"{r['ring_1proc']:.0f} | {r['stack_composed']:.0f} | {r['composed_over_3proc']:.2f} | "
                  f"{r['composed_over_ring_1proc']:.2f} |")
+    if "stack_eso_controller_topic" in ros["events"]:
+        L += ["", "Where the ESO and the controller share a process, the estimate is handed over by call "
+              "(`sccdc run --handoff call`, the default) or by topic (`--handoff topic`), measured side by side:", "",
+              "| executor | plant \\| ESO+controller, call | by topic | call / topic | composed, call | by topic | "
+              "call / topic |", "|---|---|---|---|---|---|---|"]
+        for ex, r in ros.items():
+            L.append(f"| {ex} | {r['stack_eso_controller']:.0f} | {r['stack_eso_controller_topic']:.0f} | "
+                     f"{r['eso_controller_call_over_topic']:.2f} | {r['stack_composed']:.0f} | "
+                     f"{r['stack_composed_topic']:.0f} | {r['composed_call_over_topic']:.2f} |")
     ev = ros["events"]
     L += ["", f"The loop runs EventsExecutor; SingleThreadedExecutor is what a typical rclpy node gets "
           f"(loop 3 proc: {ros['single']['stack_3proc']:.0f} vs {ev['stack_3proc']:.0f} cycles/s).", "",

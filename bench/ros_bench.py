@@ -2,7 +2,8 @@
 
 Run: ``bin/sccdc-bench-ros``. For each executor, in one run: the raw three-hop ring
 (``bench/ring.py``) in three processes and in one, and the stack (``sccdc run`` on
-Example 1: 3 node processes + recorder, ``--compose eso,controller``, and ``--composed``). The stack's rate is its
+Example 1: 3 node processes + recorder, ``--compose eso,controller``, and ``--composed``, the last two with the
+estimate handed over by call and by topic, ``--handoff``). The stack's rate is its
 recorder's first-to-last-sample wall time (start-up excluded). Prints a table and writes
 ``docs/bench-ros.json``. Medians of ``--repeats`` runs.
 """
@@ -49,14 +50,18 @@ def ring(processes: int, cycles: int, executor: str) -> float:
     return float(out.split("RING ")[1])
 
 
-def stack(layout: str, duration_s: float, executor: str) -> float:
-    """``layout``: "" (a process per node), "composed", or nodes to compose ("eso,controller")."""
+def stack(layout: str, duration_s: float, executor: str, handoff: str = "call") -> float:
+    """``layout``: "" (a process per node), "composed", or nodes to compose ("eso,controller").
+
+    ``handoff``: ``sccdc run --handoff`` (the estimate by call, or by topic, where the ESO and
+    the controller share a process).
+    """
     env = dict(os.environ, SCCDC_EXECUTOR=executor, ROS_DOMAIN_ID=_domain())
     env.pop("SCCDC_DOMAIN_PER_RUN", None)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
         cmd = [sys.executable, "-m", "sccdc_controller.cli", "run", str(ROOT / "config" / "example1.yaml"),
-               "--duration", str(duration_s), "--bag", str(bag), "--out", tmp, "--quiet"]
+               "--duration", str(duration_s), "--bag", str(bag), "--out", tmp, "--quiet", "--handoff", handoff]
         if layout == "composed":
             cmd.append("--composed")
         elif layout:
@@ -85,17 +90,21 @@ def main() -> int:
         cases = (("ring_3proc", ring, (3, args.cycles, executor)),
                  ("stack_3proc", stack, ("", duration, executor)),
                  ("stack_eso_controller", stack, ("eso,controller", duration, executor)),
+                 ("stack_eso_controller_topic", stack, ("eso,controller", duration, executor, "topic")),
                  ("ring_1proc", ring, (1, args.cycles, executor)),
-                 ("stack_composed", stack, ("composed", duration, executor)))
+                 ("stack_composed", stack, ("composed", duration, executor)),
+                 ("stack_composed_topic", stack, ("composed", duration, executor, "topic")))
         for label, fn, fargs in cases:
             runs = [fn(*fargs) for _ in range(args.repeats)]  # type: ignore[operator]
             row[label] = statistics.median(runs)
             row[label + "_spread"] = max(runs) - min(runs)
-            print(f"{executor:>6} {label:<15} {row[label]:9.0f} cycles/s  (runs: "
+            print(f"{executor:>6} {label:<26} {row[label]:9.0f} cycles/s  (runs: "
                   + ", ".join(f"{r:.0f}" for r in runs) + ")", flush=True)
         row["stack_3proc_over_ring"] = row["stack_3proc"] / row["ring_3proc"]
         row["composed_over_3proc"] = row["stack_composed"] / row["stack_3proc"]
         row["composed_over_ring_1proc"] = row["stack_composed"] / row["ring_1proc"]
+        row["eso_controller_call_over_topic"] = row["stack_eso_controller"] / row["stack_eso_controller_topic"]
+        row["composed_call_over_topic"] = row["stack_composed"] / row["stack_composed_topic"]
         results[executor] = row
     doc["results"] = results
     print(json.dumps(results, indent=2))

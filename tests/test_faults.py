@@ -300,3 +300,51 @@ def test_watchdog_puts_the_loop_in_safe_mode_under_faults_and_recovers(
            f"fault began, {out.episodes(out.t_fault, math.inf)} safe-mode episodes, law acting again "
            f"{recovered}; {common_text}")
     assert worst < 1.0
+
+
+def test_a_lagging_reader_loses_old_samples_in_real_time_and_never_fails_a_publish(ros: None) -> None:
+    """A reliable keep-all writer blocks for up to 100 ms, then fails (``RCLError: cannot
+    publish data``), once a slow reader's history (5 000 samples here) is full; real-time
+    publishers keep the last ``realtime.queue_depth`` instead, so the reader loses samples,
+    in order, and takes up the live stream again."""
+    import threading
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    cfg = cfgmod.load(EXAMPLES / "example2.yaml", ["timing.mode=realtime", "realtime.queue_depth=20"])
+    node = Node("lagging_reader")
+    pub = node.create_publisher(PlantState, "lag/state", common.stream_qos(cfg))
+    got: list[int] = []
+
+    def slow(msg: PlantState) -> None:
+        got.append(msg.seq)
+        time.sleep(2e-4)  # a reader starved of its CPU
+
+    node.create_subscription(PlantState, "lag/state", slow, common.STACK_QOS)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    msg = PlantState(x=[0.0, 0.0, 0.0])
+    burst = 8000  # far faster than the reader, and more than its history holds
+    try:
+        end = time.monotonic() + 10
+        while pub.get_subscription_count() < 1 and time.monotonic() < end:
+            time.sleep(0.01)
+        for k in range(burst):
+            msg.seq = k
+            pub.publish(msg)
+        k = burst
+        end = time.monotonic() + 30
+        while not (got and got[-1] >= burst) and time.monotonic() < end:  # then a live stream, 200 Hz
+            msg.seq = k
+            pub.publish(msg)
+            k += 1
+            time.sleep(0.005)
+    finally:
+        executor.shutdown()
+        thread.join(timeout=5)
+        node.destroy_node()
+    assert got and got[-1] >= burst, got[-5:]  # the reader is back on the live stream
+    assert got == sorted(set(got)), "reordered or doubled"
+    assert len(got) < got[-1] + 1  # and some samples were lost to it, not held back from the writer

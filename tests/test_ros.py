@@ -278,7 +278,9 @@ class _ControllerHarness:
         pv = ParameterValue()
         if isinstance(value, list):
             pv.type, pv.double_array_value = ParameterType.PARAMETER_DOUBLE_ARRAY, value
-        elif isinstance(value, int) and not isinstance(value, bool):
+        elif isinstance(value, bool):
+            pv.type, pv.bool_value = ParameterType.PARAMETER_BOOL, value
+        elif isinstance(value, int):
             pv.type, pv.integer_value = ParameterType.PARAMETER_INTEGER, value
         elif isinstance(value, float):
             pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, value
@@ -634,7 +636,7 @@ def test_forged_publisher_on_the_state_topic_is_detected_and_not_acted_on(
     forger = rclpy.create_node("forger")
     forged_pub = forger.create_publisher(PlantState, "plant/state", STACK_QOS)
     h.ex.add_node(forger)
-    _spin_until(h.ex, lambda: h.node.state_sub.get_publisher_count() == 2)
+    _spin_until(h.ex, lambda: h.node.sources.subs["state"].get_publisher_count() == 2)
     detect_start = time.monotonic()
     forged = _to_rclpy(states[1], PlantState)
     forged.x = [0.0, -39.0]
@@ -648,7 +650,7 @@ def test_forged_publisher_on_the_state_topic_is_detected_and_not_acted_on(
           f"{h.node.sources.check_.withheld}, commands sent for the forged sample: 0")
     h.ex.remove_node(forger)
     forger.destroy_node()
-    _spin_until(h.ex, lambda: h.node.state_sub.get_publisher_count() == 1)
+    _spin_until(h.ex, lambda: h.node.sources.subs["state"].get_publisher_count() == 1)
     u = h.step(_to_rclpy(states[1], PlantState), _to_rclpy(estimates[1], EsoEstimate))
     assert math.isfinite(u)
     h.close()
@@ -739,7 +741,10 @@ def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_rea
 
 def test_real_time_mode_paces_the_plant_by_the_wall_clock(tmp_path: Path) -> None:
     bag = tmp_path / "bag"
-    duration, dt = 0.3, 1e-3
+    # 200 Hz: what the whole stack in one process sustains on the slowest machine this suite met
+    # (a 2-vCPU VM on which it kept 1 kHz one day and 1.2 ms periods another); docs/performance.md
+    # measures 1 kHz itself
+    duration, dt = 0.5, 5e-3
     before = time.time_ns()
     runner.run_stack(str(EXAMPLES / "example2.yaml"), "sccdc", duration, dt, bag,
                      ["timing.mode=realtime", f"dt_s={dt}"], composed=True, quiet=True)
@@ -973,15 +978,34 @@ def test_a_supervisor_trip_ends_the_run_at_once_with_exit_1_and_writes_every_res
                                          "exit 1, bag, run.json, metrics and plots written; report reads the bag")
 
 
-def test_a_control_process_of_eso_and_controller_beside_the_plant_reproduces_offline(tmp_path: Path) -> None:
+@pytest.mark.parametrize("handoff", [True, False], ids=["estimate_by_call", "estimate_by_topic"])
+def test_a_control_process_of_eso_and_controller_beside_the_plant_reproduces_offline(
+        handoff: bool, tmp_path: Path) -> None:
     config = str(EXAMPLES / "example2.yaml")
     assert runner.process_groups(False, ("eso", "controller")) == [["recorder"], ["eso", "controller"], ["plant"]]
     info = runner.run_stack(config, "sccdc", 0.03, 1e-4, tmp_path / "bag", [], False, quiet=True,
-                            compose=("controller", "eso"))
+                            compose=("controller", "eso"), handoff=handoff)
     assert {p.split("]")[0] for p in info["log"]} >= {"[eso+controller"}
+    assert (f"compose.handoff={str(handoff).lower()}" in info["run"]["sets"]) == handoff
     cfg = cfgmod.load(config, ["duration_s=0.03"])
     rec = analysis.result_from_bag(build_loop(cfg), tmp_path / "bag", 0.0, run=info["run"])
+    # the same calls on the same values, whichever way the estimate travels
     np.testing.assert_array_equal(rec.x, simulate(build_loop(cfg)).x)
+    audit = json.loads((tmp_path / "bag" / "recording.json").read_text())
+    # the estimate is still published for the recorder, every sample of it
+    assert audit["topics"]["/eso/estimate"]["recorded"] == audit["topics"]["/plant/state"]["recorded"] == 301
+
+
+def test_a_node_asked_for_the_handoff_without_its_partner_refuses_to_start_naming_the_parameter() -> None:
+    from ament_index_python.packages import get_package_prefix
+
+    for exe in ("eso_node", "controller_node"):
+        path = Path(get_package_prefix("sccdc_controller")) / "lib" / "sccdc_controller" / exe
+        proc = subprocess.run([str(path), "--ros-args", "--params-file", str(EXAMPLES / "example1.yaml"),
+                               "-p", "compose.handoff:=true"], capture_output=True, text=True, timeout=60, check=False)
+        assert proc.returncode == 2, proc.stderr[-2000:]
+        assert "compose.handoff = true" in proc.stderr and "valid here: false" in proc.stderr
+        assert "Traceback" not in proc.stderr + proc.stdout
     from sccdc_controller.core.errors import InputError
 
     with pytest.raises(InputError, match="--compose eso,planet"):

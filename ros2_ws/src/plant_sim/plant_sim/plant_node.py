@@ -65,18 +65,21 @@ class PlantSimNode(common.StackNode):
         self.untrusted_commands = 0
         self.stops: list[str] = []
         self.state_pub = self.create_publisher(PlantState, topics.STATE, common.watched_qos(cfg))
-        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, common.STACK_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.STACK_QOS)
+        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, common.stream_qos(cfg))
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.stream_qos(cfg))
         supervisor = 1 if cfg.supervisor.enabled and not self.realtime else 0
+        # the stack's readers of the state: the ESO and the controller, or the ESO alone where it
+        # hands each sample to the controller in their shared process (compose.handoff)
+        readers = 1 if cfg.params["compose.handoff"] else 2
         self.joints: JointPublisher | None = None
         if cfg.interface.state == "joint_state":
             # the stack reads joint_states; plant/state stays the truth for evaluation (recorder, supervisor)
             self.joints = JointPublisher(self, cfg, self.plant)
-            expected = [common.Readers(self.joints.pub, 2), common.Readers(self.state_pub, supervisor),
+            expected = [common.Readers(self.joints.pub, readers), common.Readers(self.state_pub, supervisor),
                         common.Readers(self.diag_pub, 0)]
         else:
-            # state: ESO and controller (and the supervisor); clock and diagnostics: the recorder
-            expected = [common.Readers(self.state_pub, 2 + supervisor), common.Readers(self.diag_pub, 0)]
+            # clock and diagnostics: the recorder
+            expected = [common.Readers(self.state_pub, readers + supervisor), common.Readers(self.diag_pub, 0)]
         if not self.realtime:
             expected.append(common.Readers(self.clock_pub, 0))
         self.match = common.MatchGate(self, cfg, expected)

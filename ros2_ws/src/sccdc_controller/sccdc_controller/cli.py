@@ -189,7 +189,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"sccdc run {args.config} --controller {law}: {cfg.duration_s:g} s, dt {cfg.dt_s:g} s, {mode}; bag {bag}")
     info = run_stack(args.config, law, cfg.duration_s, cfg.dt_s, bag, sets, args.composed,
                      storage=args.storage, quiet=args.quiet, supervisor=args.supervisor, namespace=args.namespace,
-                     compose=compose)
+                     compose=compose, handoff=args.handoff == "call")
     res = analysis.result_from_bag(loop, bag, info["wall_s"], run=info["run"])
     m = res.document(args.config, report.feasible)
     if cfg.timing.mode == "realtime":
@@ -460,6 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compose", metavar="NODES",
                    help="these nodes in one process, the others each in its own, e.g. eso,controller (a robot's "
                         "control process beside the plant's driver); of recorder, eso, controller, plant")
+    p.add_argument("--handoff", choices=("call", "topic"), default="call",
+                   help="where the ESO and the controller share a process: the estimate by in-process call "
+                        "(default) or over eso/estimate as between processes")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     p.add_argument("--json", help="metrics JSON, a new file (default: OUT/metrics.json)")
     p.add_argument("--out", help="a new or empty directory for plots and metrics "

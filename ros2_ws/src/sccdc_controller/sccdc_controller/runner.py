@@ -250,8 +250,11 @@ def _wait_for(main: Proc, stack: ProcessGroup, start: float, duration_s: float, 
 def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, sets: list[str],
               composed: bool, storage: str = "mcap", quiet: bool = False,
               stall_s: float = 30.0, supervisor: bool = False, namespace: str = "",
-              compose: tuple[str, ...] = ()) -> dict[str, Any]:
+              compose: tuple[str, ...] = (), handoff: bool = True) -> dict[str, Any]:
     """Run the stack to the end of ``duration_s``; return wall time, exit codes, log tail.
+
+    ``handoff``: where the ESO and the controller share a process, the estimate goes from one
+    to the other by call (``compose.handoff``, nodes/handoff.py); False keeps the topics.
 
     ``namespace``: every node under it (``-r __ns:=NS``), the recorder included; two stacks
     in two namespaces run side by side in one domain.
@@ -266,6 +269,9 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     # the launch file sets the very same (launching.stack_overrides)
     typed, rec_typed = stack_overrides(config, law, bag, duration_s=duration_s, storage=storage,
                                        supervisor=supervisor, sets=tuple(sets))
+    groups = process_groups(composed, compose)
+    shared = handoff and any({"eso", "controller"} <= set(g) for g in groups)
+    typed["compose.handoff"] = rec_typed["compose.handoff"] = shared
     common_extra = {k: as_ros_text(v) for k, v in typed.items()}
     rec_extra = {k: as_ros_text(v) for k, v in rec_typed.items()}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -294,7 +300,7 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     with _signals_stop_the_stack():
         try:
             main = None
-            for group in process_groups(composed, compose):
+            for group in groups:
                 extra = rec_extra if "recorder" in group else common_extra
                 if len(group) == 1:
                     argv = [str(executable(*EXECUTABLES[group[0]]))]

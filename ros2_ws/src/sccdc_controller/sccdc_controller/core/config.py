@@ -230,6 +230,14 @@ SCHEMA: tuple[Param, ...] = (
     Param(name="realtime.fifo_priority", kind="integer", lo=0, hi=99, default=0, read_only=True,
           description="SCHED_FIFO priority of the plant's and the control process (0: the normal scheduler); "
                       "needs CAP_SYS_NICE or an rtprio limit, refused with exit 2 where not permitted"),
+    Param(name="realtime.queue_depth", kind="integer", lo=1, hi=100_000, default=1000, read_only=True,
+          description="in real time, the samples each stack publisher keeps for a reader that lags (KEEP_LAST): "
+                      "a reader further behind loses the oldest, which its sequence audit counts, instead of "
+                      "blocking the loop (KEEP_ALL blocks a publish for up to 100 ms, then fails it)"),
+    Param(name="compose.handoff", kind="bool", default=False, read_only=True,
+          description="the ESO and the controller share a process, and the controller is handed each sample and "
+                      "its estimate by call instead of by topic (sccdc run sets it where they share one; sccdc run "
+                      "--handoff topic keeps the topics); the plant then expects one stack reader of its state"),
     Param(name="lockstep.retry_s", kind="double", lo=1e-3, hi=60.0, default=0.5,
           description="wall time without a command before the plant re-sends its state [s]"),
     Param(name="lockstep.wait", kind="bool", default=True,

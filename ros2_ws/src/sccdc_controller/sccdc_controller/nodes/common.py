@@ -43,9 +43,10 @@ from ..core import config as cfgmod
 from ..core.errors import EXIT_INPUT, EXIT_SIGNAL_BASE, ConfigError, SccdcError
 from ..core.gate import GateCounters, InputGate, SourceCheck
 
-#: Every stack topic is reliable and keeps all samples: a lockstep loop has one sample in
-#: flight per topic, and the recorder must see every one (KEEP_LAST drops to a slow
-#: subscriber in bursts on these wheels; KEEP_ALL did not).
+#: Every stack topic is reliable and, in lockstep, keeps all samples: a lockstep loop has one
+#: sample in flight per topic, and the recorder must see every one (KEEP_LAST drops to a slow
+#: subscriber in bursts on these wheels; KEEP_ALL did not). Real-time publishers keep the
+#: last ``realtime.queue_depth`` instead (:func:`stream_qos`).
 STACK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_ALL,
     reliability=ReliabilityPolicy.RELIABLE,
@@ -68,12 +69,28 @@ def watched_qos(cfg: cfgmod.Config) -> QoSProfile:
         return STACK_QOS
     w = cfg.watchdog
     return QoSProfile(
-        history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
+        history=HistoryPolicy.KEEP_LAST, depth=cfg.params["realtime.queue_depth"],
+        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
         deadline=Duration(nanoseconds=round(w.deadline_s * 1e9)),
         liveliness=LivelinessPolicy.AUTOMATIC,
         liveliness_lease_duration=Duration(nanoseconds=round(w.lease_s * 1e9)),
     )
+
+
+def stream_qos(cfg: cfgmod.Config) -> QoSProfile:
+    """QoS of a stack publisher that carries no watchdog policies (commands, statuses, diagnostics).
+
+    Lockstep: STACK_QOS. Real time: KEEP_LAST ``realtime.queue_depth``. A reliable KEEP_ALL
+    writer whose reader lags (a recorder starved on a shared CPU) blocks each publish for up
+    to 100 ms and then fails it (Fast DDS, measured here): the loop would stall and the node
+    end. KEEP_LAST drops that reader's oldest samples instead; the recorder's sequence audit
+    counts what it lost. History is not matched between writer and reader, so subscribers
+    keep STACK_QOS.
+    """
+    if cfg.timing.mode != "realtime":
+        return STACK_QOS
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=cfg.params["realtime.queue_depth"],
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 _TYPES = {

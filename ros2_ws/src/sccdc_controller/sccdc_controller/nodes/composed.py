@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 from rclpy.utilities import remove_ros_args
 
 from .common import EXECUTORS, StackNode, precheck, spin_nodes
+from .handoff import Handoff
 
 NODES = ("recorder", "eso", "controller", "plant")
 
@@ -54,6 +55,10 @@ def main(args: list[str] | None = None) -> int:
         return 2
     classes: dict[str, Callable[[], StackNode]] = {"recorder": RecorderNode, "eso": EsoNode,
                                                    "controller": ControllerNode, "plant": PlantSimNode}
+    if {"eso", "controller"} <= set(chosen):
+        link = Handoff()  # used where compose.handoff says so (nodes/handoff.py)
+        classes["eso"] = lambda: EsoNode(handoff=link)
+        classes["controller"] = lambda: ControllerNode(handoff=link)
     makes = [classes[n] for n in NODES if n in chosen]  # the recorder first: it decides the end
     if opts.supervisor:
         makes.insert(1 if "recorder" in chosen else 0, SupervisorNode)

@@ -11,6 +11,8 @@ sample; in effect from the next sample).
 A barrier crossing means the law is undefined: no command is sent, the status says
 ``feasible = false`` and ``diagnostics`` goes to ERROR, which ends a lockstep run.
 Inputs with an unexpected number of publishers (a forged source) are not acted on.
+Where it shares a process with the ESO (``compose.handoff``), it subscribes to neither input:
+the ESO hands it each sample it accepted and its estimate (:mod:`.handoff`).
 
 In real time the watchdog guards the inputs: the deadline and liveliness QoS events of
 plant/state and eso/estimate, a timer check of arrival times, and the age of each state
@@ -38,15 +40,19 @@ from ..core.gate import InputGate, Verdict, stop_verdict
 from ..core.simulate import build_loop
 from ..core.watchdog import Mode, Watchdog, WatchdogParams
 from . import common, topics
+from .handoff import Handoff, chosen
 from .joints import CommandSink, JointStateReader
 
 
 class ControllerNode(common.StackNode):
     """ROS adapter around :class:`~sccdc_controller.core.decide.ControllerCore`."""
 
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, handoff: Handoff | None = None, **kwargs: object) -> None:
         super().__init__("controller", **kwargs)
         cfg = self.cfg
+        self.handoff = handoff = chosen(cfg, "controller", handoff)
+        if handoff is not None:
+            handoff.controller = self
         loop = build_loop(cfg)
         self.law_name = loop.name
         self.n = cfg.n
@@ -65,8 +71,8 @@ class ControllerNode(common.StackNode):
                                   cfg.input_gate.max_abs)
         self.sink = CommandSink(self, cfg)
         self.cmd_pub = self.sink.pub
-        self.status_pub = self.create_publisher(ConstraintStatus, topics.STATUS, common.STACK_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.STACK_QOS)
+        self.status_pub = self.create_publisher(ConstraintStatus, topics.STATUS, common.stream_qos(cfg))
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.stream_qos(cfg))
         self.episodes_told = 0
         events: dict[str, Any] = {}
         if watchdog is not None:
@@ -75,17 +81,20 @@ class ControllerNode(common.StackNode):
                                                            liveliness=self._event(self.on_liveliness, topic))
         qos = common.watched_qos(cfg)
         self.joint_reader = JointStateReader(cfg) if cfg.interface.state == "joint_state" else None
-        if self.joint_reader is not None:
-            # a robot's joint_state_broadcaster offers no deadline or liveliness: requesting them
-            # would leave its joint_states unmatched, so here the watchdog goes by arrival times
-            self.state_sub = self.create_subscription(JointState, topics.JOINT_STATES, self.on_joint_state,
-                                                      common.STACK_QOS)
-        else:
-            self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, qos,
-                                                      event_callbacks=events.get(topics.STATE))
-        self.est_sub = self.create_subscription(EsoEstimate, topics.ESTIMATE, self.on_estimate, qos,
-                                                event_callbacks=events.get(topics.ESTIMATE))
-        self.sources = common.SourceGate(self, cfg, {"state": self.state_sub, "estimate": self.est_sub})
+        inputs: dict[str, Any] = {}
+        if handoff is None:  # else the ESO hands us each sample it accepted, and its estimate (handoff.py)
+            if self.joint_reader is not None:
+                # a robot's joint_state_broadcaster offers no deadline or liveliness: requesting them
+                # would leave its joint_states unmatched, so here the watchdog goes by arrival times
+                inputs["state"] = self.create_subscription(JointState, topics.JOINT_STATES, self.on_joint_state,
+                                                           common.STACK_QOS)
+            else:
+                inputs["state"] = self.create_subscription(PlantState, topics.STATE, self.on_state, qos,
+                                                           event_callbacks=events.get(topics.STATE))
+            inputs["estimate"] = self.create_subscription(EsoEstimate, topics.ESTIMATE, self.on_estimate, qos,
+                                                          event_callbacks=events.get(topics.ESTIMATE))
+        # with the handoff the ESO gates the state's publishers, and no estimate comes by topic
+        self.sources = common.SourceGate(self, cfg, inputs)
         self.acted_state: PlantState | None = None
         self.safe_timer = self.create_timer(self.dt_s, self.on_safe_tick)
         self.safe_timer.cancel()  # runs only in safe mode
@@ -94,7 +103,8 @@ class ControllerNode(common.StackNode):
             # event callbacks ("Unable to convert call argument"), so arrival times are checked too
             self.create_timer(watchdog.p.deadline_s / 2, self.on_watch_tick)
         self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
-        self.match = common.MatchGate(self, cfg, [common.Readers(self.cmd_pub, subscribers=2),  # plant and ESO
+        self.match = common.MatchGate(self, cfg, [common.Readers(self.cmd_pub,  # the plant, and the ESO's watch
+                                                                 subscribers=2 if handoff is None else 1),
                                                   common.Readers(self.status_pub, subscribers=0),
                                                   common.Readers(self.diag_pub, subscribers=0)])
         self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)
@@ -146,7 +156,7 @@ class ControllerNode(common.StackNode):
                 # a retransmitted sample: the same answer, unless a newer command (safe
                 # mode) went out since, which the receivers would see as reordered
                 if self.cached.seq == self.out_seq - 1:
-                    self.sink.publish(self.cached)
+                    self.send(self.cached)
             else:
                 # not answered yet (publishers were not matched when it first came): the
                 # re-send is the plant asking again, so try again; without this the loop
@@ -200,11 +210,16 @@ class ControllerNode(common.StackNode):
         cmd.state_seq = seq
         cmd.u = answer.u
         self.cached = cmd
-        self.sink.publish(cmd)
+        self.send(cmd)
         self.publish_status(st, answer)
         self.out_seq += 1
         if answer.note:
             self.publish_diagnostics(st, None)
+
+    def send(self, cmd: ControlCommand) -> None:
+        self.sink.publish(cmd)
+        if self.handoff is not None:
+            self.handoff.command(cmd)
 
     def withhold(self, st: PlantState) -> None:
         """Not acting on an untrusted pair; forget what arrived since the last one acted on."""
@@ -269,7 +284,7 @@ class ControllerNode(common.StackNode):
         cmd.seq = self.out_seq
         cmd.state_seq = st.seq
         cmd.u = wd.safe_command()
-        self.sink.publish(cmd)
+        self.send(cmd)
         self.publish_status(st, Answer(Kind.SAFE, cmd.u, (), f"safe-{wd.p.safe_mode}"))
         self.out_seq += 1  # after the status: command and status of one answer share a seq
 

@@ -10,6 +10,8 @@ first and its publisher gate (a second publisher of ``plant/state`` or
 sample is answered from the cache; a sample that skips numbers (real time can lose
 samples, lockstep cannot) is counted and the observer is stepped across the gap
 (:meth:`~sccdc_controller.core.eso.ObserverRuntime.advance`). Counters go to ``diagnostics``.
+Where it shares a process with the controller (``compose.handoff``), it hands the controller
+each accepted sample and its estimate by call before publishing the estimate (:mod:`.handoff`).
 """
 
 from __future__ import annotations
@@ -29,14 +31,18 @@ from ..core.gate import InputGate, Verdict
 from ..core.model import build_plant
 from ..core.plant import Actuator
 from . import cdr, common, topics
+from .handoff import Handoff, chosen
 from .joints import CommandSource, JointStateReader
 
 
 class EsoNode(common.StackNode):
     """ROS adapter around :class:`sccdc_controller.core.eso.ObserverRuntime`."""
 
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, handoff: Handoff | None = None, **kwargs: object) -> None:
         super().__init__("eso", **kwargs)
+        self.handoff = handoff = chosen(self.cfg, "ESO", handoff)
+        if handoff is not None:
+            handoff.eso = self
         self.model = build_plant(self.cfg)
         self.rt = build_observer_runtime(self.cfg, self.model)
         self.last_seq: int | None = None
@@ -50,21 +56,28 @@ class EsoNode(common.StackNode):
         self.cmd_gate = InputGate(self.command_source.topic, {"u": (1,)}, self.cfg.input_gate.max_abs)
         self.commands: dict[int, float] = {}
         self.pub = self.create_publisher(EsoEstimate, topics.ESTIMATE, common.watched_qos(self.cfg))
-        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.STACK_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.stream_qos(self.cfg))
         self.joint_reader: JointStateReader | None = None
         if self.cfg.interface.state == "joint_state":
             self.joint_reader = JointStateReader(self.cfg)
             self.state_sub = self.create_subscription(JointState, topics.JOINT_STATES, self.on_joint_state,
                                                       common.STACK_QOS)
+        elif handoff is not None and self.cfg.timing.mode == "realtime":
+            # the controller subscribes to nothing: its watchdog's QoS events come through us
+            self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state,
+                                                      common.watched_qos(self.cfg),
+                                                      event_callbacks=handoff.state_events())
         else:
             self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, common.STACK_QOS)
-        if self.command_source.float64:
-            self.cmd_sub = self.create_subscription(self.command_source.msg_type, self.command_source.topic,
-                                                    self.on_command, common.STACK_QOS)
-        else:
-            # watched, not used: read from the bytes (no message object per cycle)
-            self.cmd_sub = self.create_subscription(ControlCommand, topics.COMMAND, self.on_command_bytes,
-                                                    common.STACK_QOS, raw=True)
+        watched: dict[str, Any] = {}
+        if handoff is None:  # else the controller hands us each command it sends (handoff.py)
+            if self.command_source.float64:
+                watched["command"] = self.create_subscription(
+                    self.command_source.msg_type, self.command_source.topic, self.on_command, common.STACK_QOS)
+            else:
+                # watched, not used: read from the bytes (no message object per cycle)
+                watched["command"] = self.create_subscription(ControlCommand, topics.COMMAND, self.on_command_bytes,
+                                                              common.STACK_QOS, raw=True)
         # joint_state with interface.applied command: the input the plant applied is our own
         # last command through the actuator model (a JointState does not say it)
         self.actuator = Actuator(self.cfg.plant.u_max, self.cfg.plant.du_max, self.cfg.dt_s)
@@ -75,9 +88,9 @@ class EsoNode(common.StackNode):
         self.sources = common.SourceGate(self, self.cfg, {"state": self.state_sub})
         # the command is watched, not used (the applied input comes with the state): a second
         # publisher of it is reported, and the commands it sends are not compared
-        self.cmd_sources = common.SourceGate(self, self.cfg, {"command": self.cmd_sub})
+        self.cmd_sources = common.SourceGate(self, self.cfg, watched)
         self.trusted_snapshot = self.state_gate.snapshot()
-        self.match = common.MatchGate(self, self.cfg, [common.Readers(self.pub, subscribers=1),  # the controller
+        self.match = common.MatchGate(self, self.cfg, [common.Readers(self.pub, subscribers=int(handoff is None)),
                                                        common.Readers(self.diag_pub, subscribers=0)])
         self.pending: Config | None = None
         self.get_logger().info(f"observers {list(self.rt.bank.state_names)}")
@@ -175,6 +188,8 @@ class EsoNode(common.StackNode):
             self.get_logger().error(f"rejected {self.state_gate.last_reason}", throttle_duration_sec=1.0)
             return
         if verdict is Verdict.REPEAT:
+            if self.handoff is not None:
+                self.handoff.repeat(msg)
             if self.cached is not None:
                 self.pub.publish(self.cached)
             return
@@ -205,6 +220,8 @@ class EsoNode(common.StackNode):
         out.q = list(self.q)
         out.xe_hat = xe_hat_vector(self.rt.bank, self.q)
         self.cached = out
+        if self.handoff is not None:
+            self.handoff.sample(msg, out)  # the command first: it is what the plant waits for
         self.pub.publish(out)
         if seq % self.cfg.diagnostics.every == 0 or self.cmd_sources.reason:
             self.report(msg.header.stamp, seq)

@@ -56,9 +56,9 @@ class CommandSink:
         self.float64 = i.command == "float64_multi_array"
         self.size, self.index = i.command_size, i.command_index
         if self.float64:
-            self.pub = node.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, common.STACK_QOS)
+            self.pub = node.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, common.stream_qos(cfg))
         else:
-            self.pub = node.create_publisher(ControlCommand, topics.COMMAND, common.STACK_QOS)
+            self.pub = node.create_publisher(ControlCommand, topics.COMMAND, common.stream_qos(cfg))
 
     def publish(self, cmd: ControlCommand) -> None:
         if not self.float64:
