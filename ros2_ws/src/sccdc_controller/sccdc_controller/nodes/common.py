@@ -57,26 +57,6 @@ STOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Reli
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def watched_qos(cfg: cfgmod.Config) -> QoSProfile:
-    """QoS of plant/state and eso/estimate: STACK_QOS, plus in real time the watchdog's.
-
-    Deadline and liveliness are requested by the controller and must be offered by the
-    publishers (DDS matches only when offered <= requested), so both sides use this
-    profile; subscribers without these policies (recorder, supervisor) request infinity
-    and match too. Lockstep has no wall-clock deadline: a slow loop is merely slow.
-    """
-    if cfg.timing.mode != "realtime":
-        return STACK_QOS
-    w = cfg.watchdog
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=cfg.params["realtime.queue_depth"],
-        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
-        deadline=Duration(nanoseconds=round(w.deadline_s * 1e9)),
-        liveliness=LivelinessPolicy.AUTOMATIC,
-        liveliness_lease_duration=Duration(nanoseconds=round(w.lease_s * 1e9)),
-    )
-
-
 def stream_qos(cfg: cfgmod.Config) -> QoSProfile:
     """QoS of a stack publisher that carries no watchdog policies (commands, statuses, diagnostics).
 
@@ -91,6 +71,24 @@ def stream_qos(cfg: cfgmod.Config) -> QoSProfile:
         return STACK_QOS
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=cfg.params["realtime.queue_depth"],
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def watched_qos(cfg: cfgmod.Config) -> QoSProfile:
+    """QoS of plant/state and eso/estimate: :func:`stream_qos`, plus in real time the watchdog's.
+
+    Deadline and liveliness are requested by the controller and must be offered by the
+    publishers (DDS matches only when offered <= requested), so both sides use this
+    profile; subscribers without these policies (recorder, supervisor) request infinity
+    and match too. Lockstep has no wall-clock deadline: a slow loop is merely slow.
+    """
+    qos = stream_qos(cfg)
+    if cfg.timing.mode != "realtime":
+        return qos
+    w = cfg.watchdog
+    qos.deadline = Duration(nanoseconds=round(w.deadline_s * 1e9))
+    qos.liveliness = LivelinessPolicy.AUTOMATIC
+    qos.liveliness_lease_duration = Duration(nanoseconds=round(w.lease_s * 1e9))
+    return qos
 
 
 _TYPES = {

@@ -48,6 +48,11 @@ class Handoff:
             raise RuntimeError("the ESO was handed no controller: compose both or neither")
         return self.controller
 
+    def _eso(self) -> EsoNode:
+        if self.eso is None:
+            raise RuntimeError("the controller was handed no ESO: compose both or neither")
+        return self.eso
+
     def state_events(self) -> SubscriptionEventCallbacks:
         """QoS event callbacks of the ESO's plant/state subscription, for the controller's watchdog."""
 
@@ -71,8 +76,7 @@ class Handoff:
 
     def command(self, cmd: ControlCommand) -> None:
         """A command the controller sent, to the ESO's watch of the command stream."""
-        if self.eso is not None:
-            self.eso.take_command(cmd.seq, cmd.state_seq, stamp_ns(cmd), cmd.u)
+        self._eso().take_command(cmd.seq, cmd.state_seq, stamp_ns(cmd), cmd.u)
 
 
 def chosen(cfg: Config, node: str, link: Handoff | None) -> Handoff | None:
