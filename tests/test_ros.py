@@ -996,6 +996,20 @@ def test_a_control_process_of_eso_and_controller_beside_the_plant_reproduces_off
     assert audit["topics"]["/eso/estimate"]["recorded"] == audit["topics"]["/plant/state"]["recorded"] == 301
 
 
+def test_a_set_that_contradicts_what_the_run_sets_itself_is_refused_before_anything_starts(tmp_path: Path) -> None:
+    import re
+
+    from sccdc_controller.core.errors import InputError
+
+    config = str(EXAMPLES / "example1.yaml")
+    for sets, run_value in ((["compose.handoff=true"], "false"), (["supervisor.enabled=true"], "false")):
+        name = sets[0].split("=")[0]
+        with pytest.raises(InputError, match=rf"--set {re.escape(sets[0])}: this run sets {re.escape(name)} = "
+                                             rf"{run_value} itself"):
+            runner.run_stack(config, "sccdc", 0.01, 1e-4, tmp_path / "bag", sets, False, quiet=True)
+    assert not (tmp_path / "bag").exists()
+
+
 def test_a_node_asked_for_the_handoff_without_its_partner_refuses_to_start_naming_the_parameter() -> None:
     from ament_index_python.packages import get_package_prefix
 

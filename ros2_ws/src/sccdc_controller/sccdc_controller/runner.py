@@ -247,6 +247,22 @@ def _wait_for(main: Proc, stack: ProcessGroup, start: float, duration_s: float, 
         print(file=sys.stderr)
 
 
+def _refuse_contradicted_sets(config: str, sets: list[str], owned: dict[str, Any]) -> None:
+    """InputError where a ``--set`` gives a parameter the run sets itself another value.
+
+    The run's own value goes to every node last and would win silently (``compose.handoff``
+    from the layout, ``supervisor.enabled`` from ``--supervisor``, ``bag.*`` from ``--bag``).
+    """
+    named = {s.split("=", 1)[0].strip() for s in sets}
+    asked = cfgmod.load(config, sets).params
+    for name in sorted(named & set(owned)):
+        if asked[name] != owned[name]:
+            raise InputError(f"--set {name}={as_ros_text(asked[name])}: this run sets {name} = "
+                             f"{as_ros_text(owned[name])} itself (from its options and layout: --handoff, "
+                             "--compose/--composed, --supervisor, --bag, --storage, --duration, --controller); "
+                             "valid here: that value, or leave it unset")
+
+
 def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, sets: list[str],
               composed: bool, storage: str = "mcap", quiet: bool = False,
               stall_s: float = 30.0, supervisor: bool = False, namespace: str = "",
@@ -272,6 +288,7 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     groups = process_groups(composed, compose)
     shared = handoff and any({"eso", "controller"} <= set(g) for g in groups)
     typed["compose.handoff"] = rec_typed["compose.handoff"] = shared
+    _refuse_contradicted_sets(config, sets, {**typed, **rec_typed})
     common_extra = {k: as_ros_text(v) for k, v in typed.items()}
     rec_extra = {k: as_ros_text(v) for k, v in rec_typed.items()}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
