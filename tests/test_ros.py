@@ -873,6 +873,7 @@ class _Intruder:
         self.ex = make_executor("single")
         self.ex.add_node(self.node)
         self.last_u = 0.0
+        self.last_state_seq = -1
         self.forged = 0
         self.cmd_pub: Any = None  # created to forge: a publisher is itself what the gates count
         self.stop_pub = self.node.create_publisher(String, "supervisor/stop", STOP_QOS)
@@ -884,6 +885,7 @@ class _Intruder:
     def on_cmd(self, msg: ControlCommand) -> None:
         if msg.seq != 10**9:
             self.last_u = msg.u
+            self.last_state_seq = msg.state_seq
 
     def on_state(self, msg: PlantState) -> None:
         if self.forging:
@@ -911,7 +913,11 @@ def _run_with(tmp_path: Path, extra: list[str], act: Callable[[_Intruder], None]
     try:
         intruder.spin(0.1)
         end = time.monotonic() + 60
-        while not intruder.last_u and time.monotonic() < end:  # the loop runs: commands flow
+        # the loop runs and is past its start-up transient (Example 1: |u| 1.3e3 at 8 ms, about
+        # 1e2 from 50 ms on): the safe mode holds the last trusted command for the rest of the
+        # run, open loop, and holding a start-up command drove the plant to inf (a race seen
+        # in CI, 2026-12-17: forging began at sample 77)
+        while intruder.last_state_seq < 1000 and time.monotonic() < end:
             intruder.spin(0.05)
         act(intruder)
         while proc.poll() is None and time.monotonic() < end + 60:
