@@ -1016,6 +1016,94 @@ def test_a_set_that_contradicts_what_the_run_sets_itself_is_refused_before_anyth
     assert not (tmp_path / "bag").exists()
 
 
+def test_a_set_that_ros_cannot_carry_is_refused_before_anything_starts(tmp_path: Path) -> None:
+    from sccdc_controller.core.errors import InputError
+
+    # a ROS 2 override cannot unset a parameter: rcl keeps the file's value
+    config = str(ROOT / "bench" / "plants" / "flexjoint.yaml")
+    assert cfgmod.read_params_file(config)["plant.u_max"] == 2.0
+    with pytest.raises(InputError, match=r"--set plant.u_max=null: .* sets plant.u_max = 2.0, and a ROS 2 parameter "
+                                         r"override cannot unset it"):
+        runner.run_stack(config, "sccdc", 0.01, 1e-3, tmp_path / "bag", ["plant.u_max=null"], False, quiet=True)
+    assert not (tmp_path / "bag").exists()
+
+
+def test_a_set_the_nodes_did_not_run_with_fails_the_run_naming_it() -> None:
+    from sccdc_controller.core.errors import RunError
+
+    config = str(EXAMPLES / "example1.yaml")
+    text = (EXAMPLES / "example1.yaml").read_text()
+    runner._check_sets_reached(config, ["eso.omega=[30.0, 30.0]"], {"config_text": text,
+                                                                     "sets": ["eso.omega=[30.0, 30.0]"]})
+    # what the recorder saw (run.json) lacks the override: rcl dropped it
+    with pytest.raises(RunError, match=r"--set eso.omega=\[30.0, 30.0\] did not reach the nodes: they ran with "
+                                       r"eso.omega = \["):
+        runner._check_sets_reached(config, ["eso.omega=[30.0, 30.0]"], {"config_text": text, "sets": []})
+
+
+def test_string_overrides_reach_a_node_as_strings_whatever_they_look_like(ros_context: Any) -> None:
+    # rcl reads -p text as YAML and keeps the file's value where the type differs
+    config = EXAMPLES / "example1.yaml"
+    from sccdc_controller.launching import as_ros_text
+
+    # as run_stack passes them: --set values, and the run's own (a bag path "123")
+    args = runner.ros_args(str(config), ["controller.law=rfc"], {"bag.path": as_ros_text("123")})
+    rclpy.init(args=["test", *args])
+    node = rclpy.create_node("probe", automatically_declare_parameters_from_overrides=True)
+    try:
+        assert node.get_parameter("controller.law").value == "rfc"
+        assert node.get_parameter("bag.path").value == "123"
+    finally:
+        node.destroy_node()
+
+
+def test_the_recorders_cdr_reader_finds_the_true_state_rclpy_serialized() -> None:
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+    from rclpy.serialization import serialize_message
+
+    from sccdc_controller.nodes import cdr
+
+    floats = st.floats(allow_nan=False, width=64)
+
+    @settings(max_examples=300, deadline=None)
+    @given(frame=st.text(max_size=9), seq=st.integers(0, 2**64 - 1), x=st.lists(floats, max_size=6),
+           noisy=st.booleans(), delta=st.lists(floats, max_size=3))
+    def check(frame: str, seq: int, x: list[float], noisy: bool, delta: list[float]) -> None:
+        msg = PlantState(seq=seq, x=x, x_true=[v + 1.0 for v in x] if noisy else [], delta=delta, u_applied=0.5)
+        msg.header.frame_id = frame
+        want = tuple(msg.x_true) if len(msg.x_true) else tuple(msg.x)
+        assert cdr.plant_truth(serialize_message(msg)) == want
+
+    check()
+
+
+def test_a_run_that_diverges_over_ros_ends_where_offline_does_and_exits_1(tmp_path: Path) -> None:
+    config = str(ROOT / "bench" / "plants" / "flexjoint.yaml")
+    # an unstable baseline (tests/test_verdicts.py); u_max large, since ROS cannot unset it
+    sets = ["sccdc.b=[1e-9,1e-8,1e-6,1e-7]", "sccdc.k=[8,8,8,8]", "plant.u_max=1e12", "reference.fade_s=1",
+            "duration_s=5"]
+    offline = simulate(build_loop(cfgmod.load(config, sets), "rfc"))
+    assert offline.diverged is not None
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "sccdc_controller.cli", "run", config, "--controller", "rfc",
+                           *cfgmod.set_args(sets), "--out", str(out), "--quiet"],
+                          capture_output=True, text=True, timeout=300, check=False)
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 1, text[-3000:]
+    assert "no progress" not in text and "Traceback" not in text
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["diverged"] == offline.diverged, (m["diverged"], offline.diverged)
+    bag = out / "bag"
+    assert json.loads((bag / "run.json").read_text())["ended"] == "diverged"
+    k = json.loads((bag / "recording.json").read_text())["diverged"]["sample"]
+    # the criterion, independently: the first recorded state beyond 1000 k_ci
+    k_c = cfgmod.load(config, sets).plant.k_c
+    states = {msg.seq: np.asarray(msg.x_true if len(msg.x_true) else msg.x) for msg in _recorded(bag, "/plant/state")}
+    beyond = [seq for seq in sorted(states) if np.any(np.abs(states[seq]) > 1e3 * np.asarray(k_c))]
+    assert beyond[0] == k == round(offline.diverged["t"] / 1e-3)
+
+
 def test_a_node_asked_for_the_handoff_without_its_partner_refuses_to_start_naming_the_parameter() -> None:
     from ament_index_python.packages import get_package_prefix
 

@@ -6,8 +6,9 @@ is computed from it. The commands recorded for the law must be what the law of t
 config computes at the recorded state and estimate, the estimates what its observers
 compute from the recorded states, the margins those of its ``plant.k_c``, the status
 messages must name its controller, the stamps must follow its ``dt_s``, and a complete
-run must hold ``duration_s / dt_s + 1`` samples. A mismatch, or a non-finite value, is a
-:class:`~.core.errors.BagError`.
+run must hold ``duration_s / dt_s + 1`` samples. A mismatch, or a non-finite value the stack
+answered, is a :class:`~.core.errors.BagError`. A run whose true state diverged ends at that
+sample, as offline (the recorder stops there too).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 
 from . import bags
 from .core.errors import LAW_FAILURES, BagError, BarrierCrossedError
-from .core.metrics import RunMetrics
+from .core.metrics import DIVERGED_FACTOR, RunMetrics, divergence
 from .core.plant import Actuator
 from .core.simulate import DEFAULT_MAX_SAMPLES, Loop, SimResult, _assemble, _Chunks
 
@@ -103,8 +104,14 @@ class _Verifier:
 
 
 def _rows(loop: Loop, path: str | Path, verify: bool, lockstep: bool,
-          failure: list[bags.Sample]) -> Iterator[tuple[float, ...]]:
-    """The recorded samples as the simulator's rows: ``(t, x_true, x, q, out, u_applied)``."""
+          failure: list[bags.Sample], diverged: list[dict[str, Any]]) -> Iterator[tuple[float, ...]]:
+    """The recorded samples as the simulator's rows: ``(t, x_true, x, q, out, u_applied)``.
+
+    As offline, the run ends at the first sample whose true state has diverged
+    (:func:`~.core.metrics.divergence`, non-finite included): it is kept if it was answered,
+    what follows is the aftermath of a bad run, not a record to verify. A non-finite state
+    that was answered is a :class:`BagError`: the stack's gates never answer one.
+    """
     cfg = loop.cfg
     lay = loop.law.layout
     n_rest = lay.width - 1 - lay.n_z
@@ -112,6 +119,19 @@ def _rows(loop: Loop, path: str | Path, verify: bool, lockstep: bool,
     verifier = _Verifier(loop, path, lockstep) if verify else None
     held: bags.Sample | None = None
     for s in bags.samples(path):
+        gone = divergence(s.seq * cfg.dt_s, s.x_true, cfg.plant.k_c)
+        if gone is not None:
+            diverged[:] = [gone]
+            finite = all(math.isfinite(v) for v in (*s.x, *s.x_true))
+            kept = s.answered and finite
+            if verifier is not None and (kept or s.q is not None or s.u is not None):
+                # the gates of the ESO and the controller refuse a non-finite state: an
+                # answer to one is no record of this stack (check_finite says so)
+                verifier.sample(s)
+            if held is not None:
+                yield _row(cfg.dt_s, held, lay.n_z, n_rest, s.u_applied_before)
+            held = s if kept else None
+            break
         if verifier is not None:
             verifier.sample(s)
         if not s.answered:
@@ -150,10 +170,11 @@ def result_from_bag(loop: Loop, path: str | Path, wall_s: float, *, verify: bool
     expected = cfg.steps + 1
     chunks = _Chunks(loop, m, max(1, math.ceil(expected / max(1, max_samples))), len(loop.observers.q0))
     failed: list[bags.Sample] = []
+    diverged: list[dict[str, Any]] = []
     rows: list[tuple[float, ...]] = []
     lockstep = cfg.timing.mode == "lockstep"
     count = 0
-    for row in _rows(loop, path, verify, lockstep, failed):
+    for row in _rows(loop, path, verify, lockstep, failed, diverged):
         rows.append(row)
         count += 1
         if len(rows) >= 8192:
@@ -161,9 +182,13 @@ def result_from_bag(loop: Loop, path: str | Path, wall_s: float, *, verify: bool
     chunks.flush(rows, last=True)
     if count == 0:
         raise BagError(f"{path}: no complete sample (state, estimate and command) in the bag")
-    if verify and run is not None and run.get("ended") == "complete" and lockstep and count != expected:
+    if verify and run is not None and run.get("ended") == "complete" and lockstep and count != expected \
+            and not diverged:
         raise BagError(f"{path}: run.json calls the run complete, {duration:g} s at dt_s = {cfg.dt_s:g} "
                        f"({expected} samples), but the bag holds {count}")
+    if verify and run is not None and run.get("ended") == "diverged" and not diverged:
+        raise BagError(f"{path}: run.json says the run ended where a state diverged, but no recorded true state is "
+                       f"beyond {DIVERGED_FACTOR:g} k_ci")
     crossed: BarrierCrossedError | None = None
     if failed:
         s = failed[0]
@@ -175,7 +200,8 @@ def result_from_bag(loop: Loop, path: str | Path, wall_s: float, *, verify: bool
             crossed = exc.at(ts)
         except LAW_FAILURES:
             pass
-    res = _assemble(loop, chunks.series(), m, crossed, None, None, wall_s, count - 1, chunks.stride)
+    res = _assemble(loop, chunks.series(), m, crossed, diverged[0] if diverged else None, None, wall_s, count - 1,
+                    chunks.stride)
     res.extra["samples"] = count
     return res
 

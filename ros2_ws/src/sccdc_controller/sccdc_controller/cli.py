@@ -200,7 +200,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         m["ok"] = False
         m["stopped"] = "; ".join(problems)
     print(table(m))
-    print(f"  loop rate                   {info['steps'] / info['wall_s']:,.0f} cycles/s (wall, start-up included)")
+    print(f"  loop rate                   {res.steps / info['wall_s']:,.0f} cycles/s (wall, start-up included)")
     if rec:
         verdict = "recorded == published" if rec["recorded_equals_published"] else "MESSAGES LOST"
         print(f"  bag                         {bag} ({rec['splits']} split(s)): {verdict}")

@@ -9,6 +9,7 @@ shuts the launch down when it does, as ``sccdc run`` stops its processes.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -36,4 +37,6 @@ def as_ros_text(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, float):
         return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)  # a path such as "123" stays a string (JSON strings are YAML)
     return str(value)

@@ -203,14 +203,20 @@ def _ros_value(name: str, value: Any) -> str:
         return repr(float(value))
     if kind == "double_array" and isinstance(value, list):
         return "[" + ", ".join(repr(float(v)) for v in value) + "]"
-    return str(value)
+    # rcl reads the text as YAML and silently keeps the params file's value where the type
+    # differs: an expression "1" read as an integer would never reach the node. Quoted, it
+    # stays a string (JSON strings are YAML double-quoted scalars).
+    if kind == "string_array" and isinstance(value, list) and all(isinstance(v, str) for v in value):
+        return json.dumps(value)
+    return as_ros_text(value)
 
 
 def ros_args(config: str, sets: list[str], extra: dict[str, Any], namespace: str = "") -> list[str]:
     args = ["--ros-args", "--params-file", config, *(["-r", f"__ns:={namespace}"] if namespace else [])]
     for text in sets:
         name, value = cfgmod.parse_override(text)
-        args += ["-p", f"{name}:={_ros_value(name, value)}"]
+        if value is not None:  # null: unset, and unset in the file too (_refuse_unreachable_sets)
+            args += ["-p", f"{name}:={_ros_value(name, value)}"]
     for name, value in extra.items():
         args += ["-p", f"{name}:={value}"]
     return args
@@ -263,6 +269,36 @@ def _refuse_contradicted_sets(config: str, sets: list[str], owned: dict[str, Any
                              "valid here: that value, or leave it unset")
 
 
+def _refuse_unreachable_sets(config: str, sets: list[str]) -> None:
+    """InputError for a ``--set NAME=null`` where the params file sets NAME.
+
+    A ROS 2 parameter override cannot unset a parameter: rcl keeps the file's value, and
+    the nodes would run with it while the metrics are computed without it.
+    """
+    given = cfgmod.read_params_file(config)
+    for text in sets:
+        name, value = cfgmod.parse_override(text)
+        if value is None and given.get(name) is not None:
+            decl = cfgmod.declaration(name)
+            raise InputError(f"--set {name}=null: {config} sets {name} = {json.dumps(given[name])}, and a ROS 2 "
+                             "parameter override cannot unset it (rcl keeps the file's value); valid here: a "
+                             f"{decl.kind} in {decl.range_text()}, or a copy of {config} without {name}")
+
+
+def _check_sets_reached(config: str, sets: list[str], run: dict[str, Any]) -> None:
+    """RunError unless every ``--set`` is what the recorder's config (run.json) holds.
+
+    rcl drops an override it cannot apply without a word; this is the check that it did
+    not, on the parameters the user named.
+    """
+    asked = cfgmod.load(config, sets).params
+    ran = cfgmod.from_text(str(run.get("config_text", "")), config, list(run.get("sets", []))).params
+    for name in sorted({cfgmod.parse_override(s)[0] for s in sets}):
+        if ran.get(name) != asked[name]:
+            raise RunError(f"--set {name}={json.dumps(asked[name])} did not reach the nodes: they ran with "
+                           f"{name} = {json.dumps(ran.get(name))} (run.json); no metric of this run is computed")
+
+
 def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, sets: list[str],
               composed: bool, storage: str = "mcap", quiet: bool = False,
               stall_s: float = 30.0, supervisor: bool = False, namespace: str = "",
@@ -289,6 +325,7 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     shared = handoff and any({"eso", "controller"} <= set(g) for g in groups)
     typed["compose.handoff"] = rec_typed["compose.handoff"] = shared
     _refuse_contradicted_sets(config, sets, {**typed, **rec_typed})
+    _refuse_unreachable_sets(config, sets)
     common_extra = {k: as_ros_text(v) for k, v in typed.items()}
     rec_extra = {k: as_ros_text(v) for k, v in rec_typed.items()}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -358,6 +395,7 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     if bad:
         tail = "\n".join(stack.log[-20:])
         raise RunError(f"processes failed (exit codes {bad}; 2: invalid configuration, 3: internal error):\n{tail}")
+    _check_sets_reached(config, sets, run)
     return {"wall_s": wall, "steps": steps, "codes": codes, "log": stack.log, "run": run, "recording": recording}
 
 

@@ -21,6 +21,18 @@ DIVERGED_FACTOR = 1e3
 NEAR_BOUND = 0.05
 
 
+def divergence(t_s: float, x: tuple[float, ...] | list[float], k_c: tuple[float, ...]) -> dict[str, Any] | None:
+    """``{"t", "state"}`` of the first state beyond ``DIVERGED_FACTOR`` k_ci (or non-finite); None if none is.
+
+    The one criterion of a diverged run, offline and recorded alike, so both name the same
+    sample and state.
+    """
+    for i, (v, k) in enumerate(zip(x, k_c, strict=True)):
+        if not abs(v) <= DIVERGED_FACTOR * k:
+            return {"t": t_s, "state": f"|x{i + 1}| = {abs(v):.3g} > {DIVERGED_FACTOR:g} k_c{i + 1}"}
+    return None
+
+
 @dataclass
 class _Max:
     """Running ``max |v|`` per column (None until a finite sample arrives)."""

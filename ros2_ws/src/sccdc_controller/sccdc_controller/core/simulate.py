@@ -29,7 +29,7 @@ from .errors import LAW_FAILURES, BarrierCrossedError, InputError, SimulationErr
 from .eso import ObserverRuntime, build_observer_runtime, xe_hat_series
 from .expr import compile_box_check
 from .laws import DeriveProgress, Law, make_controller
-from .metrics import DIVERGED_FACTOR, RunMetrics
+from .metrics import DIVERGED_FACTOR, RunMetrics, divergence
 from .model import PlantFunctions, PlantModel, State, build_plant
 from .plant import PlantRuntime, SampledPlant, build_plant_runtime, sampled_plant
 
@@ -272,11 +272,10 @@ def simulate(loop: Loop, duration_s: float | None = None, progress: Callable[[fl
         if not inside(xt):
             i = next(j for j, v in enumerate(xt) if not abs(v) <= limits[j])
             v = xt[i]
-            if _finite(v) and abs(v) <= DIVERGED_FACTOR * k_c[i]:
+            diverged = divergence(t, xt, k_c)
+            if diverged is None:
                 stopped = f"stopped at the first violation: |x{i + 1}| = {abs(v):.6g} > k_c{i + 1} = {k_c[i]:g} " \
                           f"at t = {t:.6g} s"
-            else:
-                diverged = {"t": t, "state": f"|x{i + 1}| = {abs(v):.3g} > {DIVERGED_FACTOR:g} k_c{i + 1}"}
             break
         q = eso_step(x, plant.x, (applied,), q, c)
         if len(rows) >= _CHUNK:

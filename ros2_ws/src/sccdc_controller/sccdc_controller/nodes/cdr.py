@@ -16,6 +16,7 @@ _HEADER = struct.Struct("<iiI")  # sec, nanosec (read as int, it is < 1e9), fram
 _U64X2 = struct.Struct("<QQ")
 _U64X2_F64 = struct.Struct("<QQd")
 _CLOCK = struct.Struct("<iI")
+_U32 = struct.Struct("<I")
 
 
 class CdrError(ValueError):
@@ -63,3 +64,32 @@ def command(data: bytes) -> tuple[int, int, int, float]:
         raise CdrError("truncated command")
     seq, state_seq, u = _U64X2_F64.unpack_from(data, start)
     return sec * 1_000_000_000 + nsec, int(seq), int(state_seq), float(u)
+
+
+def plant_truth(data: bytes) -> tuple[float, ...]:
+    """The true state of an ``sccdc_msgs/PlantState``: ``x_true``, or ``x`` where it is empty.
+
+    After ``seq``: ``x`` (uint32 count, then float64s 8-aligned relative to the payload
+    start) and ``x_true`` the same way; an empty sequence has no padding before the next
+    field's count.
+    """
+    _check(data)
+    length = _U32.unpack_from(data, 12)[0]
+    end = 16 + length
+    at = 4 + ((end - 4 + 7) & ~7) + 8  # after seq
+    x, at = _f64_sequence(data, at)
+    x_true, _ = _f64_sequence(data, at)
+    return x_true or x
+
+
+def _f64_sequence(data: bytes, at: int) -> tuple[tuple[float, ...], int]:
+    if at + 4 > len(data):
+        raise CdrError("truncated sequence length")
+    n = _U32.unpack_from(data, at)[0]
+    at += 4
+    if n == 0:
+        return (), at
+    at = 4 + ((at - 4 + 7) & ~7)
+    if at + 8 * n > len(data):
+        raise CdrError(f"a sequence of {n} float64 in a message of {len(data)} bytes")
+    return struct.unpack_from(f"<{n}d", data, at), at + 8 * n

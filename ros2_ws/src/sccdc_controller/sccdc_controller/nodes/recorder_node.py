@@ -14,8 +14,10 @@ on ``supervisor/stop`` one when a supervisor is configured, else none), and ever
 with whether it was honoured. At the end it writes ``recording.json``: per topic recorded
 against published (the publisher's sequence numbers run 0, 1, 2, ...), the stops, the
 untrusted sources. With ``bag.expect_samples = N`` it stops by itself once the N-th plant
-sample and what answers it are recorded, once a status reports a failure of the law, or
-once an honoured stop is recorded.
+sample and what answers it are recorded, once a status reports a failure of the law,
+once an honoured stop is recorded, or once a true state has diverged (beyond
+``DIVERGED_FACTOR`` k_ci, where the offline run ends too): in lockstep a diverged plant
+soon gives states the input gates refuse, and the loop would wait for answers forever.
 """
 
 from __future__ import annotations
@@ -38,7 +40,9 @@ from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantS
 
 from .. import bags, bagwriter
 from ..core.errors import ConfigError
+from ..core.expr import compile_box_check
 from ..core.gate import SequenceAudit, stop_verdict
+from ..core.metrics import DIVERGED_FACTOR, divergence
 from . import cdr, common, topics
 
 _CLASSES: dict[str, Any] = {
@@ -70,6 +74,9 @@ class RecorderNode(common.StackNode):
         self.counts = {t: 0 for t in self.recorded}
         self.answered: dict[str, int] = {t: -1 for t in self.loop}
         self.failure = ""
+        # offline the run ends where a true state leaves DIVERGED_FACTOR k_ci; so does the recording
+        self.inside = compile_box_check(tuple(DIVERGED_FACTOR * k for k in cfg.plant.k_c))
+        self.diverged: dict[str, Any] | None = None
         self.last_joint_states = b""
         self.stops: list[dict[str, Any]] = []
         self.untrusted: dict[str, dict[str, Any]] = {}
@@ -157,6 +164,8 @@ class RecorderNode(common.StackNode):
             if not self.audits[topic].add(seq):
                 return  # a retransmission, recorded once
             answered = seq if topic == topics.STATE else state_seq
+            if topic == topics.STATE and self.diverged is None:
+                self._watch_divergence(seq, data)
             self.answered[topic] = max(self.answered[topic], answered)
             if topic == topics.STATUS and not data.endswith(_EMPTY_FAILURE):
                 msg = deserialize_message(data, ConstraintStatus)
@@ -189,6 +198,21 @@ class RecorderNode(common.StackNode):
         if self.expect and not self.draining and self._complete():
             self.finished = self.completed = True
 
+    def _watch_divergence(self, seq: int, data: bytes) -> None:
+        try:
+            truth = cdr.plant_truth(data)
+        except cdr.CdrError as exc:
+            self.get_logger().error(f"{self.names[topics.STATE]}: state unreadable: {exc}", throttle_duration_sec=1.0)
+            return
+        if len(truth) == len(self.cfg.plant.k_c) and self.inside(truth):
+            return
+        gone = divergence(seq * self.cfg.dt_s, truth, self.cfg.plant.k_c)
+        if gone is None:
+            return  # a state of another length: the input gates name it
+        self.diverged = {"sample": seq, **gone}
+        self.get_logger().error(f"diverged at sample {seq} (t = {gone['t']:g} s, {gone['state']}): the run ends "
+                                "here, as offline")
+
     def on_stop(self, data: bytes) -> None:
         msg = deserialize_message(data, String)
         verdict = stop_verdict(self.cfg.supervisor.enabled, self.subs[topics.STOP].get_publisher_count())
@@ -197,8 +221,8 @@ class RecorderNode(common.StackNode):
             f"stop on {self.names[topics.STOP]} ({verdict}): {str(msg.data)[:300]}")
 
     def _complete(self) -> bool:
-        if any(s["verdict"] == "honoured" for s in self.stops):
-            return True
+        if any(s["verdict"] == "honoured" for s in self.stops) or self.diverged is not None:
+            return True  # the drain that follows records the answers still in flight
         if self.failure:
             return self.answered[topics.STATUS] >= self.answered[topics.STATE] >= 0
         last = self.expect - 1
@@ -228,7 +252,7 @@ class RecorderNode(common.StackNode):
         backlog = getattr(self.recording, "max_backlog", 0)
         return {"recorded_equals_published": ok, "topics": doc_topics, "splits": splits,
                 "writer_max_backlog": backlog,
-                "failure": self.failure or None, "storage": self.cfg.bag.storage,
+                "failure": self.failure or None, "diverged": self.diverged, "storage": self.cfg.bag.storage,
                 "time_base": "system" if self.realtime else "sim",
                 "namespace": self.get_namespace(),
                 "stopped": next((s["reason"] for s in self.stops if s["verdict"] == "honoured"), None),
@@ -249,7 +273,7 @@ class RecorderNode(common.StackNode):
         self.recording.close()
         doc = self.audit()
         (self.path / "recording.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-        ended = ("stopped" if doc["stopped"] else "failed" if self.failure else
+        ended = ("stopped" if doc["stopped"] else "failed" if self.failure else "diverged" if self.diverged else
                  "complete" if self.completed else "interrupted")
         files = common.params_files(sys.argv)
         run = bags.run_description(files[0] if files else "", self.cfg, ended, self.get_namespace())
