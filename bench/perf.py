@@ -245,7 +245,9 @@ def ros_lockstep(cycles: int, repeats: int) -> dict[str, Any]:
 
 
 #: (label, processes, --compose, pinning and SCHED_FIFO) of the real-time cases
-PINNED = ["realtime.cpu_plant=0", "realtime.cpu_control=1", "realtime.cpu_recorder=0", "realtime.fifo_priority=50"]
+#: the recorder unpinned: it is the largest CPU user, and on the plant's CPU it starved behind the
+#: plant's SCHED_FIFO threads (more than half its messages lost in 10^5 cycles, 2026-12-18)
+PINNED = ["realtime.cpu_plant=0", "realtime.cpu_control=1", "realtime.fifo_priority=50"]
 
 
 def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, handoff: bool = True) -> dict[str, Any]:
@@ -258,7 +260,7 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
     from sccdc_controller import analysis, runner
 
     layout = " | ".join("+".join(g) for g in runner.process_groups(False, compose))
-    label = (f"{1 / dt_s:g} Hz, {layout}{', pinned + SCHED_FIFO 50' if pinned else ''}"
+    label = (f"{1 / dt_s:g} Hz, {layout}{', pinned + SCHED_FIFO 50, recorder unpinned' if pinned else ''}"
              f"{', estimate by topic' if not handoff and 'eso+controller' in layout else ''}")
     print(f"5. real time: {label}, {cycles} cycles", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
@@ -267,11 +269,15 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
         runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", cycles * dt_s, dt_s, bag, sets,
                          composed=False, quiet=True, stall_s=60.0, compose=compose, handoff=handoff)
         rt = analysis.realtime_section(bag, dt_s)
+        # the statuses behind the safe-mode count are the bag's: say whether it holds them all
+        audit = json.loads((bag / "recording.json").read_text())
+        lost = sum(int(e.get("missing") or 0) for e in audit["topics"].values())
     row = {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, "handoff": handoff, **rt,
+           "messages_lost": lost,
            "late_per_1e5": (rt["late"] or 0) / max(1, rt["cycles"] or 1) * 1e5}
     print(f"   jitter p50 {rt['jitter_p50_ms']:.3f} / p99 {rt['jitter_p99_ms']:.3f} ms; latency p50 "
           f"{rt['latency_p50_ms']:.3f} / p99 {rt['latency_p99_ms']:.3f} ms; late {rt['late']} of {rt['cycles']}; "
-          f"safe-mode entries {rt['safe_mode_entries']}", flush=True)
+          f"safe-mode entries {rt['safe_mode_entries']}; messages the recorder lost {lost}", flush=True)
     return row
 
 

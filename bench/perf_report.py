@@ -98,16 +98,19 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           f"{_verdict(ev['composed_over_ring_1proc'] >= 0.5)} ({ev['composed_over_ring_1proc']:.2f}x).", ""]
     L += ["## 5. Real time (Example 2; the run's own `realtime` metrics)", "",
           "| rate, processes | cycles | late | late per 10^5 | jitter p50 / p99 ms | latency p50 / p99 ms | "
-          "safe-mode entries | samples without status |", "|---|---|---|---|---|---|---|---|"]
+          "safe-mode entries | samples without status | messages the recorder lost |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for rt in doc["realtime"]:
         label = rt["label"].replace("|", "\\|")  # the layout's separators, inside a table cell
         L.append(f"| {label} | {rt['cycles']} | {rt['late']} | {rt['late_per_1e5']:.0f} | "
                  f"{rt['jitter_p50_ms']:.3f} / {rt['jitter_p99_ms']:.3f} | {rt['latency_p50_ms']:.3f} / "
-                 f"{rt['latency_p99_ms']:.3f} | {rt['safe_mode_entries']} | {rt['samples_without_status']} |")
+                 f"{rt['latency_p99_ms']:.3f} | {rt['safe_mode_entries']} | {rt['samples_without_status']} | "
+                 f"{rt.get('messages_lost', '—')} |")
     one, five = doc["realtime"][0], doc["realtime"][1]
     period = 1e3 * one["dt_s"]
     L += ["", "Jitter: the plant's sample stamps against the period; latency: the plant's clock from taking sample "
-          "k to receiving its command; late: the command for sample k arrived after sample k+1 was taken.", "",
+          "k to receiving its command; late: the command for sample k arrived after sample k+1 was taken; safe-mode "
+          "entries are counted on the recorded statuses, so they hold only where the recorder lost nothing.", "",
           f"- Target: 1 kHz, plant \\| ESO + controller \\| recorder: zero late in 10^5, p99 jitter under 10 % of the "
           f"period, p99 latency under 0.5 ms — "
           f"{_verdict(one['late'] == 0 and one['jitter_p99_ms'] < 0.1 * period and one['latency_p99_ms'] < 0.5)} "

@@ -1057,14 +1057,31 @@ def test_string_overrides_reach_a_node_as_strings_whatever_they_look_like(ros_co
         node.destroy_node()
 
 
-def test_the_recorders_cdr_reader_finds_the_true_state_rclpy_serialized() -> None:
+def test_the_recorders_cdr_reader_finds_the_fields_rclpy_serialized() -> None:
     from hypothesis import given, settings
     from hypothesis import strategies as st
     from rclpy.serialization import serialize_message
 
     from sccdc_controller.nodes import cdr
+    from sccdc_msgs.msg import ConstraintStatus
 
     floats = st.floats(allow_nan=False, width=64)
+    arrays = st.lists(floats, max_size=4)
+    texts = st.text(st.characters(exclude_characters="\x00"), max_size=12)
+
+    @settings(max_examples=300, deadline=None)
+    @given(frame=texts, controller=texts, failure=texts, z=arrays, barrier=arrays, margin=arrays,
+           flags=st.tuples(st.booleans(), st.booleans()))
+    def check_status(frame: str, controller: str, failure: str, z: list[float], barrier: list[float],
+                     margin: list[float], flags: tuple[bool, bool]) -> None:
+        msg = ConstraintStatus(seq=3, state_seq=2, controller=controller, u=0.5, z=z, barrier=barrier, margin=margin,
+                               blf=0.25, feasible=flags[0], violation=flags[1], failure=failure)
+        msg.header.frame_id = frame
+        data = serialize_message(msg)
+        assert cdr.stamp_and_seqs(data)[1:] == (3, 2)
+        assert cdr.status_failure(data) == failure
+
+    check_status()
 
     @settings(max_examples=300, deadline=None)
     @given(frame=st.text(max_size=9), seq=st.integers(0, 2**64 - 1), x=st.lists(floats, max_size=6),
@@ -1120,8 +1137,9 @@ def test_a_node_asked_for_the_handoff_without_its_partner_refuses_to_start_namin
         runner.process_groups(False, ("eso", "planet"))
 
 
-def test_scheduling_pins_a_process_to_its_role_cpu_and_refuses_a_cpu_it_may_not_use() -> None:
+def test_scheduling_pins_every_thread_of_a_process_to_its_role_cpu_and_refuses_a_cpu_it_may_not_use() -> None:
     import os
+    import threading
     from types import SimpleNamespace
 
     from sccdc_controller.core.errors import ConfigError
@@ -1130,15 +1148,52 @@ def test_scheduling_pins_a_process_to_its_role_cpu_and_refuses_a_cpu_it_may_not_
     before = os.sched_getaffinity(0)
     cpu = min(before)
     logs: list[str] = []
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)  # stands for a DDS thread, started before
+    other.start()
+    assert other.native_id is not None
     node = SimpleNamespace(ROLE="control", cfg=cfgmod.load(EXAMPLES / "example1.yaml", [f"realtime.cpu_control={cpu}"]),
                            get_logger=lambda: SimpleNamespace(info=logs.append))
     try:
-        assert apply_scheduling([node]) == f"pinned to CPU {cpu}"  # type: ignore[list-item]
-        assert os.sched_getaffinity(0) == {cpu} and logs
+        assert apply_scheduling([node]).startswith(f"pinned to CPU {cpu}")  # type: ignore[list-item]
+        assert os.sched_getaffinity(0) == {cpu} and os.sched_getaffinity(other.native_id) == {cpu} and logs
     finally:
-        os.sched_setaffinity(0, before)
+        for tid in map(int, os.listdir("/proc/self/task")):
+            os.sched_setaffinity(tid, before)
+        release.set()
+        other.join()
     bad = SimpleNamespace(ROLE="plant", cfg=cfgmod.load(EXAMPLES / "example1.yaml", ["realtime.cpu_plant=4095"]),
                           get_logger=lambda: SimpleNamespace(info=logs.append))
     with pytest.raises(ConfigError, match=r"realtime\.cpu_plant = 4095: this process may run on CPUs"):
         apply_scheduling([bad])  # type: ignore[list-item]
     assert os.sched_getaffinity(0) == before
+
+
+def test_sched_fifo_puts_the_loop_thread_one_level_above_the_other_threads_of_its_process() -> None:
+    import os
+    import threading
+    from types import SimpleNamespace
+
+    from sccdc_controller.core.errors import ConfigError
+    from sccdc_controller.nodes.common import apply_scheduling
+
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    assert other.native_id is not None
+    node = SimpleNamespace(ROLE="plant", cfg=cfgmod.load(EXAMPLES / "example1.yaml", ["realtime.fifo_priority=20"]),
+                           get_logger=lambda: SimpleNamespace(info=lambda _: None))
+    try:
+        try:
+            apply_scheduling([node])  # type: ignore[list-item]
+        except ConfigError as exc:
+            assert "realtime.fifo_priority = 20: SCHED_FIFO is not permitted" in str(exc)
+            pytest.skip("SCHED_FIFO not permitted here; the refusal names the parameter")
+        assert os.sched_getscheduler(0) == os.SCHED_FIFO and os.sched_getparam(0).sched_priority == 20
+        assert os.sched_getscheduler(other.native_id) == os.SCHED_FIFO
+        assert os.sched_getparam(other.native_id).sched_priority == 19
+    finally:
+        for tid in map(int, os.listdir("/proc/self/task")):
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        release.set()
+        other.join()

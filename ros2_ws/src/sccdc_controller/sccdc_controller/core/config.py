@@ -221,15 +221,18 @@ SCHEMA: tuple[Param, ...] = (
           description="lockstep: the plant advances one dt_s per command, publishing /clock (deterministic); "
                       "realtime: the plant integrates on a wall-clock timer of period dt_s"),
     Param(name="realtime.cpu_plant", kind="integer", lo=-1, hi=4095, default=-1, read_only=True,
-          description="the CPU the plant's process is pinned to (-1: not pinned); a process holding several "
-                      "nodes takes the control CPU if it runs the ESO or the controller"),
+          description="the CPU the plant's process is pinned to, every thread of it (-1: not pinned); a process "
+                      "holding several nodes takes the control CPU if it runs the ESO or the controller"),
     Param(name="realtime.cpu_control", kind="integer", lo=-1, hi=4095, default=-1, read_only=True,
           description="the CPU of the ESO's and the controller's process (-1: not pinned)"),
     Param(name="realtime.cpu_recorder", kind="integer", lo=-1, hi=4095, default=-1, read_only=True,
-          description="the CPU of the recorder's process (-1: not pinned)"),
+          description="the CPU of the recorder's process (-1: not pinned); on two CPUs leave it unpinned: it is "
+                      "the stack's largest CPU user, and on the plant's CPU it starves behind the plant's "
+                      "SCHED_FIFO threads"),
     Param(name="realtime.fifo_priority", kind="integer", lo=0, hi=99, default=0, read_only=True,
-          description="SCHED_FIFO priority of the plant's and the control process (0: the normal scheduler); "
-                      "needs CAP_SYS_NICE or an rtprio limit, refused with exit 2 where not permitted"),
+          description="SCHED_FIFO priority of the loop thread of the plant's and the control process, their other "
+                      "threads (DDS) one below (0: the normal scheduler); needs CAP_SYS_NICE or an rtprio limit, "
+                      "refused with exit 2 where not permitted"),
     Param(name="realtime.queue_depth", kind="integer", lo=1, hi=100_000, default=1000, read_only=True,
           description="in real time, the samples each stack publisher keeps for a reader that lags (KEEP_LAST): "
                       "a reader further behind loses the oldest, which its sequence audit counts, instead of "

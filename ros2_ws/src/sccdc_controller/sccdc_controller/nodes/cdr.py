@@ -82,14 +82,49 @@ def plant_truth(data: bytes) -> tuple[float, ...]:
     return x_true or x
 
 
+def status_failure(data: bytes) -> str:
+    """``failure`` of an ``sccdc_msgs/ConstraintStatus``, its last field, found by walking the CDR.
+
+    Fast CDR leaves padding and the buffer's tail uninitialized, so the bytes of an empty
+    string cannot be matched at the end of the message.
+    """
+    _check(data)
+    length = _U32.unpack_from(data, 12)[0]
+    at = 4 + ((16 + length - 4 + 7) & ~7) + 16  # after seq, state_seq
+    _, at = _string(data, at)  # controller
+    at = _align(at, 8) + 8  # u
+    for _ in range(3):  # z, barrier, margin
+        _, at = _f64_sequence(data, at)
+    at = _align(at, 8) + 8 + 2  # blf, feasible, violation
+    text, _ = _string(data, at)
+    return text
+
+
+def _align(at: int, size: int) -> int:
+    """``at`` rounded up to a multiple of ``size`` relative to the payload (after the 4-byte header)."""
+    return 4 + ((at - 4 + size - 1) & ~(size - 1))
+
+
+def _string(data: bytes, at: int) -> tuple[str, int]:
+    at = _align(at, 4)
+    if at + 4 > len(data):
+        raise CdrError("truncated string length")
+    n = _U32.unpack_from(data, at)[0]
+    at += 4
+    if n == 0 or at + n > len(data):
+        raise CdrError(f"a string of {n} bytes (with its NUL) in a message of {len(data)} bytes")
+    return data[at:at + n - 1].decode("utf-8", "replace"), at + n
+
+
 def _f64_sequence(data: bytes, at: int) -> tuple[tuple[float, ...], int]:
+    at = _align(at, 4)
     if at + 4 > len(data):
         raise CdrError("truncated sequence length")
     n = _U32.unpack_from(data, at)[0]
     at += 4
     if n == 0:
         return (), at
-    at = 4 + ((at - 4 + 7) & ~7)
+    at = _align(at, 8)
     if at + 8 * n > len(data):
         raise CdrError(f"a sequence of {n} float64 in a message of {len(data)} bytes")
     return struct.unpack_from(f"<{n}d", data, at), at + 8 * n

@@ -14,11 +14,13 @@ parser would take a duplicate key last-wins and expand an alias bomb.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import math
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple, cast
@@ -514,7 +516,15 @@ def apply_scheduling(nodes: Sequence[StackNode]) -> str:
     """Pin this process and set its scheduling class as ``realtime.*`` says; what was done.
 
     The role is the process's: control if it runs the ESO or the controller, else plant,
-    else recorder. Raises ConfigError (exit 2) naming the parameter where the OS refuses.
+    else recorder. Every thread of the process is pinned, not only the calling one
+    (``sched_setaffinity(0)`` acts on the calling thread alone, and the DDS threads that
+    receive the samples exist by now). With ``realtime.fifo_priority`` P the loop's thread
+    runs at P and the other threads at P - 1: they deliver the samples the loop waits
+    for, and one level below it they never preempt the loop's thread (at P as well, one
+    10^5-cycle run hung). Measured at 1 kHz, plant | ESO+controller, 10^5 cycles: 811
+    late commands against 4 561 with the calling thread alone, jitter p99 0.027 ms against
+    0.108 (docs/performance.md). Raises ConfigError (exit 2) naming the parameter where the
+    OS refuses.
     """
     if not nodes:
         return ""
@@ -523,25 +533,45 @@ def apply_scheduling(nodes: Sequence[StackNode]) -> str:
     cfg = nodes[0].cfg
     cpu = {"control": cfg.params["realtime.cpu_control"], "plant": cfg.params["realtime.cpu_plant"],
            "recorder": cfg.params["realtime.cpu_recorder"]}[role]
+    prio = cfg.params["realtime.fifo_priority"] if role != "recorder" else 0
+    if cpu < 0 and not prio:
+        return ""
+    others = _other_threads()
     done = []
     if cpu >= 0:
         allowed = sorted(os.sched_getaffinity(0))
         if cpu not in allowed:
             raise ConfigError(f"realtime.cpu_{role} = {cpu}: this process may run on CPUs {allowed}")
         os.sched_setaffinity(0, {cpu})
-        done.append(f"pinned to CPU {cpu}")
-    prio = cfg.params["realtime.fifo_priority"]
-    if prio and role != "recorder":
+        for tid in others:
+            with contextlib.suppress(ProcessLookupError):  # a thread that ended meanwhile
+                os.sched_setaffinity(tid, {cpu})
+        done.append(f"pinned to CPU {cpu} (its {1 + len(others)} threads)")
+    if prio:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            if prio > 1:
+                for tid in others:
+                    with contextlib.suppress(ProcessLookupError):
+                        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(prio - 1))
         except PermissionError:
             raise ConfigError(f"realtime.fifo_priority = {prio}: SCHED_FIFO is not permitted for this user (it "
                               "needs CAP_SYS_NICE, or an rtprio limit in /etc/security/limits.conf); set 0 for the "
                               "normal scheduler") from None
-        done.append(f"SCHED_FIFO priority {prio}")
+        done.append(f"SCHED_FIFO priority {prio}" + (f", its {len(others)} other threads at {prio - 1}"
+                                                     if prio > 1 and others else ""))
     if done:
         nodes[0].get_logger().info(f"{role} process: " + ", ".join(done))
     return ", ".join(done)
+
+
+def _other_threads() -> list[int]:
+    """The thread ids of this process but the calling thread's (Linux: /proc/self/task)."""
+    me = threading.get_native_id()
+    try:
+        return sorted(int(t) for t in os.listdir("/proc/self/task") if int(t) != me)
+    except FileNotFoundError:
+        return []
 
 
 def run(make: Callable[[], StackNode], args: Sequence[str] | None = None) -> int:

@@ -50,7 +50,10 @@ _CLASSES: dict[str, Any] = {
     topics.STATUS: ConstraintStatus, topics.DIAGNOSTICS: DiagnosticArray, topics.CLOCK: Clock, topics.STOP: String,
     topics.JOINT_STATES: JointState, topics.EFFORT_COMMANDS: Float64MultiArray,
 }
-_EMPTY_FAILURE = b"\x01\x00\x00\x00\x00"  # the CDR tail of a status whose failure string is empty
+
+
+#: how often each topic's publishers are counted (wall seconds)
+AUDIT_EVERY_S = 0.02
 
 
 class RecorderNode(common.StackNode):
@@ -80,6 +83,7 @@ class RecorderNode(common.StackNode):
         self.last_joint_states = b""
         self.stops: list[dict[str, Any]] = []
         self.untrusted: dict[str, dict[str, Any]] = {}
+        self.next_audit: dict[str, float] = {}
         self.finished = False
         self.completed = False
         self.draining = False
@@ -134,6 +138,12 @@ class RecorderNode(common.StackNode):
         want = self.expected_publishers.get(topic)
         if want is None or self.cfg.sources.expected_publishers == 0:
             return
+        # a graph query per message was the recorder's next cost; a second publisher is
+        # still seen within AUDIT_EVERY_S of its first message (the nodes' own gates guard the loop)
+        now = time.monotonic()
+        if now < self.next_audit.get(topic, 0.0):
+            return
+        self.next_audit[topic] = now + AUDIT_EVERY_S
         count = self.subs[topic].get_publisher_count()
         if count != want and topic != topics.STOP:
             entry = self.untrusted.setdefault(topic, {"topic": self.names[topic], "publishers": count,
@@ -149,11 +159,15 @@ class RecorderNode(common.StackNode):
     def on_message(self, topic: str, data: bytes) -> None:
         if self.finished:
             return
+        failure = ""
         try:
             if topic == topics.CLOCK:
                 stamp_ns, seq, state_seq = cdr.clock_ns(data), -1, -1
             elif topic in self.audits:
                 stamp_ns, seq, state_seq = cdr.stamp_and_seqs(data)
+                # read from the CDR: deserializing each status was an eighth of the recorder's time
+                if topic == topics.STATUS:
+                    failure = cdr.status_failure(data)
             else:
                 stamp_ns, seq, state_seq = -1, -1, -1
         except cdr.CdrError as exc:
@@ -167,10 +181,8 @@ class RecorderNode(common.StackNode):
             if topic == topics.STATE and self.diverged is None:
                 self._watch_divergence(seq, data)
             self.answered[topic] = max(self.answered[topic], answered)
-            if topic == topics.STATUS and not data.endswith(_EMPTY_FAILURE):
-                msg = deserialize_message(data, ConstraintStatus)
-                if msg.failure:
-                    self.failure = str(msg.failure)
+            if failure:
+                self.failure = failure
         elif topic == topics.STOP:
             self.on_stop(data)
         elif topic == topics.JOINT_STATES and not self.realtime:
