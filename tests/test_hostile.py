@@ -409,7 +409,8 @@ def test_report_refuses_a_run_json_the_recorded_data_contradicts(edit: str, tmp_
     figure(f"report_edit_{edit}", 2, f"run.json with an edited {edit}: refused (exit 2)")
 
 
-def test_a_bag_with_a_non_finite_state_is_an_error_never_feasible(tmp_path: Path) -> None:
+def _bag_with_state(tmp_path: Path, seq: int, x: list[float]) -> Path:
+    """The golden Example 1 bag with the measured state of sample ``seq`` replaced by ``x``."""
     from rosbags.highlevel import AnyReader
     from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -426,13 +427,25 @@ def test_a_bag_with_a_non_finite_state_is_an_error_never_feasible(tmp_path: Path
             data = raw
             if conn.topic == "/plant/state":
                 msg = reader.deserialize(raw, conn.msgtype)
-                if msg.seq == 50:
-                    msg.x = np.array([math.nan, 20.0])
+                if msg.seq == seq:
+                    msg.x = np.array(x)
                 data = store.serialize_cdr(msg, conn.msgtype)
             writer.write(conns[conn.topic], ts, data)
     writer.close()
+    return bag
+
+
+def test_a_bag_with_a_non_finite_state_the_stack_answered_is_an_error_never_feasible(tmp_path: Path) -> None:
+    # the ESO's and the controller's gates never answer a non-finite state: edited
+    bag = _bag_with_state(tmp_path, 50, [math.nan, 20.0])
     proc = sccdc("report", str(bag), "--out", str(tmp_path / "out"))
     assert_contract(proc, (2,), "non-finite")
+
+
+def test_a_bag_whose_state_has_another_length_than_the_plant_is_an_error(tmp_path: Path) -> None:
+    bag = _bag_with_state(tmp_path, 50, [0.1, 20.0, 3.0])
+    proc = sccdc("report", str(bag), "--out", str(tmp_path / "out"))
+    assert_contract(proc, (2,), "sample 50 holds 3 states")
 
 
 def test_bag_info_counts_what_the_storage_holds_and_flags_a_metadata_mismatch(tmp_path: Path) -> None:

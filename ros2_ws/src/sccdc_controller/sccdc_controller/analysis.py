@@ -118,7 +118,11 @@ def _rows(loop: Loop, path: str | Path, verify: bool, lockstep: bool,
     actuator = Actuator(cfg.plant.u_max, cfg.plant.du_max, cfg.dt_s)
     verifier = _Verifier(loop, path, lockstep) if verify else None
     held: bags.Sample | None = None
+    n = len(cfg.plant.k_c)
     for s in bags.samples(path):
+        if len(s.x) != n or len(s.x_true) != n:
+            raise BagError(f"{path}: sample {s.seq} holds {len(s.x)} states ({len(s.x_true)} true ones), the "
+                           f"config's plant has {n}; run.json does not describe this recording")
         gone = divergence(s.seq * cfg.dt_s, s.x_true, cfg.plant.k_c)
         if gone is not None:
             diverged[:] = [gone]

@@ -204,8 +204,8 @@ def _ros_value(name: str, value: Any) -> str:
     if kind == "double_array" and isinstance(value, list):
         return "[" + ", ".join(repr(float(v)) for v in value) + "]"
     # rcl reads the text as YAML and silently keeps the params file's value where the type
-    # differs: an expression "1" read as an integer would never reach the node. Quoted, it
-    # stays a string (JSON strings are YAML double-quoted scalars).
+    # differs: an expression "1" read as an integer would never reach the node. Strings go
+    # quoted (here and in as_ros_text): JSON strings are YAML double-quoted scalars.
     if kind == "string_array" and isinstance(value, list) and all(isinstance(v, str) for v in value):
         return json.dumps(value)
     return as_ros_text(value)

@@ -216,11 +216,11 @@ class RecorderNode(common.StackNode):
         except cdr.CdrError as exc:
             self.get_logger().error(f"{self.names[topics.STATE]}: state unreadable: {exc}", throttle_duration_sec=1.0)
             return
-        if len(truth) == len(self.cfg.plant.k_c) and self.inside(truth):
-            return
+        if len(truth) != len(self.cfg.plant.k_c) or self.inside(truth):
+            return  # inside, or a state of another length: the input gates name that one
         gone = divergence(seq * self.cfg.dt_s, truth, self.cfg.plant.k_c)
         if gone is None:
-            return  # a state of another length: the input gates name it
+            return
         self.diverged = {"sample": seq, **gone}
         self.get_logger().error(f"diverged at sample {seq} (t = {gone['t']:g} s, {gone['state']}): the run ends "
                                 "here, as offline")
