@@ -5,6 +5,7 @@ from __future__ import annotations
 import ast
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -1067,7 +1068,7 @@ def test_the_recorders_cdr_reader_finds_the_fields_rclpy_serialized() -> None:
 
     floats = st.floats(allow_nan=False, width=64)
     arrays = st.lists(floats, max_size=4)
-    texts = st.text(st.characters(exclude_characters="\x00"), max_size=12)
+    texts = st.text(st.characters(exclude_categories=("Cs",), exclude_characters="\x00"), max_size=12)
 
     @settings(max_examples=300, deadline=None)
     @given(frame=texts, controller=texts, failure=texts, z=arrays, barrier=arrays, margin=arrays,
@@ -1093,6 +1094,24 @@ def test_the_recorders_cdr_reader_finds_the_fields_rclpy_serialized() -> None:
         assert cdr.plant_truth(serialize_message(msg)) == want
 
     check()
+
+
+def test_a_process_whose_teardown_hangs_keeps_the_exit_code_it_decided_and_one_that_said_nothing_does_not(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from sccdc_controller.core.errors import EXIT_MARK
+
+    # as a node whose rclpy teardown hangs after its verdict is out: SIGINT ignored
+    hang = ("import signal, sys, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+            "print({!r}, flush=True); time.sleep(60)")
+    stack = runner.ProcessGroup(quiet=True)
+    stack.start("decided", [sys.executable, "-c", hang.format(f"{EXIT_MARK} 1")], dict(os.environ))
+    stack.start("silent", [sys.executable, "-c", hang.format("starting")], dict(os.environ))
+    time.sleep(1.0)  # both are past their print
+    codes = stack.stop(grace_s=0.5)
+    assert codes == {"decided": 1, "silent": -9}
+    err = capsys.readouterr().err
+    assert "[decided] had decided exit code 1 before its teardown hung; kept" in err
+    assert "[silent] did not stop within 0.5 s" in err
 
 
 def test_a_run_that_diverges_over_ros_ends_where_offline_does_and_exits_1(tmp_path: Path) -> None:

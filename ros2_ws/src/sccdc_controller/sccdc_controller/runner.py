@@ -28,7 +28,7 @@ from typing import IO, Any
 
 from . import bags
 from .core import config as cfgmod
-from .core.errors import EXIT_BAD_RESULT, EXIT_SIGNAL_BASE, InputError, RunError, RunInterruptedError
+from .core.errors import EXIT_BAD_RESULT, EXIT_MARK, EXIT_SIGNAL_BASE, InputError, RunError, RunInterruptedError
 from .launching import as_ros_text, stack_overrides
 
 EXECUTABLES = {
@@ -134,6 +134,8 @@ class ProcessGroup:
         self.quiet = quiet
         self.lock = threading.Lock()
         self.log: list[str] = []
+        #: the exit code each process printed once decided (EXIT_MARK)
+        self.decided: dict[str, int] = {}
 
     def _pump(self, name: str, stream: IO[str], err: bool) -> None:
         for raw in stream:
@@ -141,6 +143,10 @@ class ProcessGroup:
             if line.startswith("SCCDC_PROGRESS "):
                 self.progress_t = float(line.split()[1])
                 self.progress_wall = time.monotonic()
+                continue
+            if line.startswith(EXIT_MARK + " ") and not err:
+                with contextlib.suppress(ValueError):
+                    self.decided[name] = int(line.split()[1])
                 continue
             with self.lock:
                 self.log.append(f"[{name}] {line}")
@@ -171,7 +177,12 @@ class ProcessGroup:
         return "\n".join(out)
 
     def stop(self, grace_s: float = 5.0) -> dict[str, int]:
-        """SIGINT every live process, then SIGKILL after ``grace_s``; return exit codes."""
+        """SIGINT every live process, then SIGKILL after ``grace_s``; return exit codes.
+
+        A process killed after it printed its decided exit code (``SCCDC_EXIT``: its nodes
+        closed, only the middleware's teardown left) gets that code, not -9.
+        """
+        killed: list[str] = []
         for p in self.procs:
             if p.popen.poll() is None:
                 with contextlib.suppress(ProcessLookupError):
@@ -186,10 +197,18 @@ class ProcessGroup:
                       file=sys.stderr)
                 os.killpg(p.popen.pid, signal.SIGKILL)
                 p.popen.wait()
+                killed.append(p.name)
         for p in self.procs:
             for th in p.threads:
                 th.join(timeout=1.0)
-        return {p.name: int(p.popen.returncode) for p in self.procs}
+        codes = {p.name: int(p.popen.returncode) for p in self.procs}
+        for name in killed:
+            if name in self.decided:
+                # its verdict was out before the teardown hung: that is its exit code
+                print(f"[{name}] had decided exit code {self.decided[name]} before its teardown hung; kept",
+                      file=sys.stderr)
+                codes[name] = self.decided[name]
+        return codes
 
 
 def _ros_value(name: str, value: Any) -> str:

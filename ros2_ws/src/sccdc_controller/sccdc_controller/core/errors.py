@@ -26,6 +26,9 @@ EXIT_BAD_RESULT = 1
 EXIT_INPUT = 2
 EXIT_INTERNAL = 3
 EXIT_SIGNAL_BASE = 128
+#: the stdout line a node process prints with its exit code once decided, before the
+#: middleware's teardown (``sccdc run`` keeps that code for a process whose teardown hangs)
+EXIT_MARK = "SCCDC_EXIT"
 
 
 class SccdcError(Exception):

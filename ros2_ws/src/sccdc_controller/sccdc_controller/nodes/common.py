@@ -42,7 +42,7 @@ from rclpy.utilities import ok, try_shutdown
 
 from ..app import internal_error
 from ..core import config as cfgmod
-from ..core.errors import EXIT_INPUT, EXIT_SIGNAL_BASE, ConfigError, SccdcError
+from ..core.errors import EXIT_INPUT, EXIT_MARK, EXIT_SIGNAL_BASE, ConfigError, SccdcError
 from ..core.gate import GateCounters, InputGate, SourceCheck
 
 #: Every stack topic is reliable and, in lockstep, keeps all samples: a lockstep loop has one
@@ -496,6 +496,9 @@ def spin_nodes(
             except Exception as exc:
                 code = code or internal_error(name, exc)
             code = code or node.exit_code()
+        # the verdict is decided; a launcher that has to kill a teardown that hangs in the
+        # middleware (seen once in a few hundred runs) keeps this code instead of -9
+        print(f"{EXIT_MARK} {code or (EXIT_SIGNAL_BASE + stop[0] if stop else 0)}", flush=True)
         if stop:
             # what close() had to say is out; after a signal, tear down in the order rclpy's
             # own handler does (context first)
