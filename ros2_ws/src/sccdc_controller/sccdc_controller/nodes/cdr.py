@@ -74,9 +74,7 @@ def plant_truth(data: bytes) -> tuple[float, ...]:
     field's count.
     """
     _check(data)
-    length = _U32.unpack_from(data, 12)[0]
-    end = 16 + length
-    at = 4 + ((end - 4 + 7) & ~7) + 8  # after seq
+    at = _align(16 + _U32.unpack_from(data, 12)[0], 8) + 8  # after frame_id, then seq
     x, at = _f64_sequence(data, at)
     x_true, _ = _f64_sequence(data, at)
     return x_true or x
@@ -89,8 +87,7 @@ def status_failure(data: bytes) -> str:
     string cannot be matched at the end of the message.
     """
     _check(data)
-    length = _U32.unpack_from(data, 12)[0]
-    at = 4 + ((16 + length - 4 + 7) & ~7) + 16  # after seq, state_seq
+    at = _align(16 + _U32.unpack_from(data, 12)[0], 8) + 16  # after frame_id, then seq and state_seq
     _, at = _string(data, at)  # controller
     at = _align(at, 8) + 8  # u
     for _ in range(3):  # z, barrier, margin
