@@ -36,14 +36,23 @@ def stamp_and_seqs(data: bytes) -> tuple[int, int, int]:
     For PlantState ``state_seq`` is the next field's bytes and meaningless; the caller
     uses ``seq`` there.
     """
-    _check(data)
-    sec, nsec, length = (int(v) for v in _HEADER.unpack_from(data, 4))
-    end = 16 + length  # absolute offset after frame_id
-    start = 4 + ((end - 4 + 7) & ~7)  # 8-aligned relative to the payload start
-    if start + 16 > len(data) or length > len(data):
+    stamp_ns, start = _header(data)
+    if start + 16 > len(data):
         raise CdrError("truncated header or sequence numbers")
     seq, state_seq = _U64X2.unpack_from(data, start)
-    return sec * 1_000_000_000 + nsec, int(seq), int(state_seq)
+    return stamp_ns, int(seq), int(state_seq)
+
+
+def _header(data: bytes) -> tuple[int, int]:
+    """``(stamp_ns, offset)`` of a message that starts with a Header; offset: the next field, 8-aligned.
+
+    What follows the Header in every message read here starts with a uint64.
+    """
+    _check(data)
+    sec, nsec, length = (int(v) for v in _HEADER.unpack_from(data, 4))
+    if length > len(data):
+        raise CdrError("truncated header")
+    return sec * 1_000_000_000 + nsec, _align(16 + length, 8)
 
 
 def clock_ns(data: bytes) -> int:
@@ -56,14 +65,11 @@ def clock_ns(data: bytes) -> int:
 
 def command(data: bytes) -> tuple[int, int, int, float]:
     """``(stamp_ns, seq, state_seq, u)`` of an ``sccdc_msgs/ControlCommand`` (u right after the seqs)."""
-    _check(data)
-    sec, nsec, length = (int(v) for v in _HEADER.unpack_from(data, 4))
-    end = 16 + length
-    start = 4 + ((end - 4 + 7) & ~7)
-    if start + 24 > len(data) or length > len(data):
+    stamp_ns, start = _header(data)
+    if start + 24 > len(data):
         raise CdrError("truncated command")
     seq, state_seq, u = _U64X2_F64.unpack_from(data, start)
-    return sec * 1_000_000_000 + nsec, int(seq), int(state_seq), float(u)
+    return stamp_ns, int(seq), int(state_seq), float(u)
 
 
 def plant_truth(data: bytes) -> tuple[float, ...]:
@@ -73,9 +79,7 @@ def plant_truth(data: bytes) -> tuple[float, ...]:
     start) and ``x_true`` the same way; an empty sequence has no padding before the next
     field's count.
     """
-    _check(data)
-    at = _align(16 + _U32.unpack_from(data, 12)[0], 8) + 8  # after frame_id, then seq
-    x, at = _f64_sequence(data, at)
+    x, at = _f64_sequence(data, _header(data)[1] + 8)  # after seq
     x_true, _ = _f64_sequence(data, at)
     return x_true or x
 
@@ -86,9 +90,7 @@ def status_failure(data: bytes) -> str:
     Fast CDR leaves padding and the buffer's tail uninitialized, so the bytes of an empty
     string cannot be matched at the end of the message.
     """
-    _check(data)
-    at = _align(16 + _U32.unpack_from(data, 12)[0], 8) + 16  # after frame_id, then seq and state_seq
-    _, at = _string(data, at)  # controller
+    _, at = _string(data, _header(data)[1] + 16)  # controller, after seq and state_seq
     at = _align(at, 8) + 8  # u
     for _ in range(3):  # z, barrier, margin
         _, at = _f64_sequence(data, at)

@@ -524,10 +524,9 @@ def apply_scheduling(nodes: Sequence[StackNode]) -> str:
     receive the samples exist by now). With ``realtime.fifo_priority`` P the loop's thread
     runs at P and the other threads at P - 1: they deliver the samples the loop waits
     for, and one level below it they never preempt the loop's thread (at P as well, one
-    10^5-cycle run hung). Measured at 1 kHz, plant | ESO+controller, 10^5 cycles: 811
-    late commands against 4 561 with the calling thread alone, jitter p99 0.027 ms against
-    0.108 (docs/performance.md). Raises ConfigError (exit 2) naming the parameter where the
-    OS refuses.
+    10^5-cycle run hung). The figures, against the calling thread alone, are in the README's
+    performance section (``bin/sccdc-perf``). Raises ConfigError (exit 2) naming the
+    parameter where the OS refuses.
     """
     if not nodes:
         return ""
