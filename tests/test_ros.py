@@ -1003,6 +1003,102 @@ def test_a_control_process_of_eso_and_controller_beside_the_plant_reproduces_off
     assert audit["topics"]["/eso/estimate"]["recorded"] == audit["topics"]["/plant/state"]["recorded"] == 301
 
 
+def _composed_pair(ros_context: Any, mode: str) -> tuple[Any, Any, list[ControlCommand]]:
+    """ESO and controller of one control process (Example 2, the handoff on), their commands caught."""
+    from sccdc_controller.nodes.controller_node import ControllerNode
+    from sccdc_controller.nodes.eso_node import EsoNode
+    from sccdc_controller.nodes.handoff import Handoff
+
+    ros_context(EXAMPLES / "example2.yaml", ["compose.handoff:=true", f"timing.mode:={mode}",
+                                             "sources.expected_publishers:=0"])
+    link = Handoff()
+    eso, controller = EsoNode(handoff=link), ControllerNode(handoff=link)
+    sent: list[ControlCommand] = []
+    controller.sink.publish = sent.append
+    return eso, controller, sent
+
+
+def _sample_zero(cfg: cfgmod.Config, realtime: bool) -> PlantState:
+    from sccdc_controller.nodes.common import stamp_of_ns
+
+    msg = PlantState(seq=0, x=list(cfg.plant.x0), delta=[0.0] * cfg.n, u_applied=0.0)
+    if realtime:  # the watchdog judges a state by its age
+        msg.header.stamp = stamp_of_ns(time.time_ns())
+    return msg
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_a_composed_control_process_checks_each_sample_once_and_answers_a_repeat_only_in_lockstep(
+        mode: str, ros_context: Any) -> None:
+    eso, controller, sent = _composed_pair(ros_context, mode)
+    try:
+        # one gate for both nodes: the controller's diagnostics count what the ESO's gate counted
+        assert controller.state_gate is eso.state_gate
+        sample = _sample_zero(eso.cfg, mode == "realtime")
+        eso.on_state(sample)
+        assert [c.state_seq for c in sent] == [0]
+        assert eso.state_gate.counters.accepted == 1  # not 2: checked once, not once per node
+        eso.on_state(sample)  # the plant offers it again
+        assert eso.state_gate.counters.repeats == 1
+        # lockstep re-sends the answer (the plant asks again when one was lost); real time does
+        # not: its repeats are offers that crossed an answer the plant's matched subscription gets
+        assert len(sent) == (2 if mode == "lockstep" else 1)
+        assert sent[-1].u == sent[0].u
+    finally:
+        controller.destroy_node()
+        eso.destroy_node()
+
+
+def test_a_real_time_input_after_a_stall_holds_only_the_newest_sample(ros_context: Any) -> None:
+    from sccdc_controller.nodes.common import input_qos, make_executor, stream_qos
+
+    ros_context(EXAMPLES / "example2.yaml", ["timing.mode:=realtime"])
+    cfg = cfgmod.load(EXAMPLES / "example2.yaml", ["timing.mode=realtime"])
+    node = rclpy.create_node("stalled_input")
+    got: list[int] = []
+    node.create_subscription(PlantState, "stall/state", lambda m: got.append(m.seq), input_qos(cfg, watched=False))
+    pub = node.create_publisher(PlantState, "stall/state", stream_qos(cfg))
+    ex = make_executor("events")
+    ex.add_node(node)
+    try:
+        _spin_until(ex, lambda: pub.get_subscription_count() >= 1)
+        for k in range(30):  # the loop's thread is busy elsewhere: nothing is taken meanwhile
+            pub.publish(PlantState(seq=k, x=[0.0, 0.0, 0.0]))
+        time.sleep(0.2)
+        _spin_until(ex, lambda: bool(got))
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.02)
+        depth = cfg.params["realtime.input_depth"]
+        assert got == list(range(30 - depth, 30))  # the newest, not a backlog of stale samples
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+
+
+def test_the_real_time_plant_offers_sample_zero_within_every_half_deadline_and_no_more_often(
+        ros_context: Any) -> None:
+    from plant_sim.plant_node import PlantSimNode
+
+    ros_context(EXAMPLES / "example2.yaml", ["timing.mode:=realtime", "sources.expected_publishers:=0"])
+    plant = PlantSimNode()
+    offers: list[int] = []
+    tick = [0]
+    publish = plant.state_pub.publish
+    plant.state_pub.publish = lambda msg: (offers.append(tick[0]), publish(msg))  # type: ignore[method-assign]
+    try:
+        for tick[0] in range(40):  # no command answers: the loop is not closed
+            plant.on_realtime_tick()
+        half = plant.cfg.watchdog.deadline_periods / 2
+        gaps = np.diff(offers)
+        # the controller's watchdog deadline holds (a sample within every half deadline), while
+        # a control process that is still starting does not find a period's worth queued
+        assert offers[0] == 0 and gaps.max() <= half and gaps.min() >= half - 1
+        assert not plant.started and plant.plant.k == 0
+    finally:
+        plant.destroy_node()
+
+
 def test_a_set_that_contradicts_what_the_run_sets_itself_is_refused_before_anything_starts(tmp_path: Path) -> None:
     import re
 

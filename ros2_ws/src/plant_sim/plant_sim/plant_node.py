@@ -7,9 +7,9 @@ deterministic and as fast as the middleware allows. If no command arrives within
 ``lockstep.retry_s`` the current sample is sent again (same sequence number; downstream
 nodes answer repeats from their cache), which covers discovery races at start-up.
 
-Real time (``timing.mode: realtime``): sample 0 is offered every period until the first
-command answers it (the plant does not run open-loop while the nodes discover each
-other); from then on a wall-clock timer of period ``dt_s`` integrates with the latest
+Real time (``timing.mode: realtime``): sample 0 is offered every half watchdog deadline
+until the first command answers it (the plant does not run open-loop while the nodes
+discover each other); from then on a wall-clock timer of period ``dt_s`` integrates with the latest
 command held and publishes every sample, as a sampled real plant would. The bag's time
 base is then the system clock: every stamp is wall time, and no ``clock`` is published.
 
@@ -100,6 +100,8 @@ class PlantSimNode(common.StackNode):
             self.timed_out = False
             self.cmd_timeout_s = cfg.watchdog.deadline_s
             self.offer: PlantState | None = None
+            self.offer_every = max(1, int(cfg.watchdog.deadline_periods // 2))
+            self.ticks_unanswered = 0
             self.timer = self.create_timer(self.dt_s, self.on_realtime_tick)
         else:
             self.retry_s = cfg.lockstep.retry_s
@@ -273,13 +275,16 @@ class PlantSimNode(common.StackNode):
         if not self.started:
             # the loop is not closed yet: offer sample 0 until a command answers it, so the
             # plant does not run open-loop while the nodes still discover each other (3 s
-            # here at times); every period, so the watchdog's deadline holds, and the same
-            # message each time, so the receivers see a repeat, not a second sample 0
+            # here at times); every half deadline, so the watchdog's deadline holds, and the
+            # same message each time, so the receivers see a repeat, not a second sample 0.
+            # Not every period: the offers that queue while the control process starts
+            # (about 40 seen at 1 kHz, each a callback) delayed samples 1-10 by up to 10 ms
             if self.match.check():
                 if self.offer is None:
                     self.offer = self.publish_sample()
-                else:
+                elif self.ticks_unanswered % self.offer_every == 0:
                     self.state_pub.publish(self.offer)
+                self.ticks_unanswered += 1
             return
         self.plant.advance(self.actuator_input())
         msg = self.publish_sample()

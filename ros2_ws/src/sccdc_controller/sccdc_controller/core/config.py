@@ -233,10 +233,19 @@ SCHEMA: tuple[Param, ...] = (
           description="SCHED_FIFO priority of the loop thread of the plant's and the control process, their other "
                       "threads (DDS) one below (0: the normal scheduler); needs CAP_SYS_NICE or an rtprio limit, "
                       "refused with exit 2 where not permitted"),
-    Param(name="realtime.queue_depth", kind="integer", lo=1, hi=100_000, default=1000, read_only=True,
+    Param(name="realtime.queue_depth", kind="integer", lo=1, hi=100_000, default=100, read_only=True,
           description="in real time, the samples each stack publisher keeps for a reader that lags (KEEP_LAST): "
                       "a reader further behind loses the oldest, which its sequence audit counts, instead of "
-                      "blocking the loop (KEEP_ALL blocks a publish for up to 100 ms, then fails it)"),
+                      "blocking the loop (KEEP_ALL blocks a publish for up to 100 ms, then fails it); a deep "
+                      "history costs the loop itself (docs/performance.md runs 1000 beside the default)"),
+    Param(name="realtime.recorder_depth", kind="integer", lo=1, hi=1_000_000, default=10_000, read_only=True,
+          description="in real time, the samples each of the recorder's subscriptions keeps; they are best effort "
+                      "there, so a recorder that lags never makes a loop publisher repair what it missed (its "
+                      "sequence audit counts what it lost)"),
+    Param(name="realtime.input_depth", kind="integer", lo=1, hi=100_000, default=1, read_only=True,
+          description="in real time, the samples the ESO's and the controller's input subscriptions keep: 1 acts "
+                      "on the newest sample, and a backlog after a stall is dropped (the ESO steps across the gap, "
+                      "counted as one) instead of answered sample by stale sample, each a period late"),
     Param(name="compose.handoff", kind="bool", default=False, read_only=True,
           description="the ESO and the controller share a process, and the controller is handed each sample and "
                       "its estimate by call instead of by topic (sccdc run sets it where they share one; sccdc run "

@@ -93,6 +93,39 @@ def watched_qos(cfg: cfgmod.Config) -> QoSProfile:
     return qos
 
 
+def input_qos(cfg: cfgmod.Config, watched: bool) -> QoSProfile:
+    """QoS of the ESO's and the controller's input subscriptions.
+
+    Lockstep: STACK_QOS (every sample, in order). Real time: :func:`watched_qos` (with
+    ``watched``, the watchdog's policies) or :func:`stream_qos`, keeping the last
+    ``realtime.input_depth``. A real-time loop acts on the newest sample: after a stall,
+    working through the queued ones made each command a period late (and at start-up, the
+    plant's offers of sample 0 queued while the control process started, about 100 of them
+    at 1 kHz, held sample 1 up by 15 ms).
+    """
+    if cfg.timing.mode != "realtime":
+        return STACK_QOS
+    qos = watched_qos(cfg) if watched else stream_qos(cfg)
+    qos.depth = cfg.params["realtime.input_depth"]
+    return qos
+
+
+def recorder_qos(cfg: cfgmod.Config) -> QoSProfile:
+    """QoS of the recorder's subscriptions: STACK_QOS in lockstep, best effort in real time.
+
+    In real time a reliable recorder that fell behind (it is the stack's largest CPU user and
+    runs at normal priority beside the SCHED_FIFO loop) had every loop publisher resend what
+    it missed: after one 56 ms stall in 10^5 cycles the command took a period to reach the
+    plant for seconds, and with ``realtime.queue_depth`` too small to repair from, the
+    recorder lost 73 % of the run. Best effort costs a loop publisher one send per sample and
+    nothing after; what the recorder loses is counted by its sequence audit.
+    """
+    if cfg.timing.mode != "realtime":
+        return STACK_QOS
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=cfg.params["realtime.recorder_depth"],
+                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
+
 _TYPES = {
     "double": Parameter.Type.DOUBLE,
     "integer": Parameter.Type.INTEGER,
@@ -268,9 +301,9 @@ class MatchGate:
             self.ready = all(pub.get_subscription_count() >= want for pub, want in self.expected)
             if self.ready:
                 self.node.get_logger().info("every publisher matched; the loop can start")
-                # what start-up allocated (modules, derived laws, compiled code) is never garbage:
-                # out of the collector's sight, a collection no longer walks it inside a period
-                gc.collect()
+                # what discovery allocated since spin_nodes froze the rest, out of the collector's
+                # sight too; no full collection here: this runs inside the first sample's callback,
+                # and one took 20-30 ms there, which the real-time loop paid in late samples
                 gc.freeze()
             elif time.monotonic() - self._told > 2.0:
                 # a stall at start-up is a discovery problem; say where it is
@@ -462,6 +495,10 @@ def spin_nodes(
             nodes.append(make())
             executor.add_node(nodes[-1])
         apply_scheduling(nodes)
+        # what start-up allocated (modules, derived laws, compiled code) is never garbage: out
+        # of the collector's sight, a collection no longer walks it inside a period
+        gc.collect()
+        gc.freeze()
         # spin_once in a loop: EventsExecutor.spin() fired no timer and ignored SIGINT and
         # SIGTERM here (rclpy 7.1.6); spin_once does both
         executor_errors = 0

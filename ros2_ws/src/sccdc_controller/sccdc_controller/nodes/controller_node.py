@@ -12,7 +12,8 @@ A barrier crossing means the law is undefined: no command is sent, the status sa
 ``feasible = false`` and ``diagnostics`` goes to ERROR, which ends a lockstep run.
 Inputs with an unexpected number of publishers (a forged source) are not acted on.
 Where it shares a process with the ESO (``compose.handoff``), it subscribes to neither input:
-the ESO hands it each sample it accepted and its estimate (:mod:`.handoff`).
+the ESO hands it each sample it accepted and its observer state, and the two share one
+state gate (:mod:`.handoff`).
 
 In real time the watchdog guards the inputs: the deadline and liveliness QoS events of
 plant/state and eso/estimate, a timer check of arrival times, and the age of each state
@@ -62,13 +63,16 @@ class ControllerNode(common.StackNode):
         watchdog = Watchdog(WatchdogParams.from_config(cfg)) if self.realtime else None
         self.core = ControllerCore(cfg, loop.plant, loop.observers.bank, loop.law, watchdog)
         self.state: PlantState | None = None
-        self.estimate: EsoEstimate | None = None
+        #: ``(state_seq, stamp_ns, q)`` of the latest estimate, by topic or handed over
+        self.estimate: tuple[int, int, tuple[float, ...]] | None = None
         self.last_seq: int | None = None
         self.out_seq = 0
         self.cached: ControlCommand | None = None
-        self.state_gate = common.state_gate(cfg)
-        self.est_gate = InputGate("eso/estimate", {"q": (len(loop.observers.q0),), "xe_hat": (self.n,)},
-                                  cfg.input_gate.max_abs)
+        self.state_gate = common.state_gate(cfg)  # with the handoff, the ESO's (Handoff.join)
+        # handed over, the estimate is q alone (xe_hat is read out of q, for the message)
+        est_fields = {"q": (len(loop.observers.q0),)} if handoff is not None else \
+            {"q": (len(loop.observers.q0),), "xe_hat": (self.n,)}
+        self.est_gate = InputGate("eso/estimate", est_fields, cfg.input_gate.max_abs)
         self.sink = CommandSink(self, cfg)
         self.cmd_pub = self.sink.pub
         self.status_pub = self.create_publisher(ConstraintStatus, topics.STATUS, common.stream_qos(cfg))
@@ -79,7 +83,7 @@ class ControllerNode(common.StackNode):
             for topic in (topics.STATE, topics.ESTIMATE):
                 events[topic] = SubscriptionEventCallbacks(deadline=self._event(self.on_deadline, topic),
                                                            liveliness=self._event(self.on_liveliness, topic))
-        qos = common.watched_qos(cfg)
+        qos = common.input_qos(cfg, watched=True)
         self.joint_reader = JointStateReader(cfg) if cfg.interface.state == "joint_state" else None
         inputs: dict[str, Any] = {}
         if handoff is None:  # else the ESO hands us each sample it accepted, and its estimate (handoff.py)
@@ -109,6 +113,8 @@ class ControllerNode(common.StackNode):
                                                   common.Readers(self.diag_pub, subscribers=0)])
         self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)
         self.stops: list[str] = []
+        if handoff is not None:
+            handoff.join()
         self.get_logger().info(f"law {self.law_name}, n = {self.n}")
 
     @staticmethod
@@ -143,9 +149,19 @@ class ControllerNode(common.StackNode):
         self.on_state(st)
 
     def on_estimate(self, msg: EsoEstimate) -> None:
-        verdict = self.est_gate.check(msg.state_seq, common.stamp_ns(msg),
-                                      {"q": tuple(msg.q), "xe_hat": tuple(msg.xe_hat)})
-        self._take(verdict, msg, self.est_gate, "estimate")
+        q, stamp = tuple(msg.q), common.stamp_ns(msg)
+        verdict = self.est_gate.check(msg.state_seq, stamp, {"q": q, "xe_hat": tuple(msg.xe_hat)})
+        self._take(verdict, (msg.state_seq, stamp, q), self.est_gate, "estimate")
+
+    def on_handed(self, st: PlantState, q: tuple[float, ...]) -> None:
+        """From the ESO of this process (:mod:`.handoff`): a sample its gate, ours too, passed as new."""
+        self.state = st
+        stamp = common.stamp_ns(st)
+        self._take(self.est_gate.check(st.seq, stamp, {"q": q}), (st.seq, stamp, q), self.est_gate, "estimate")
+
+    def on_handed_repeat(self, st: PlantState) -> None:
+        """From the ESO of this process: a sample the shared state gate found repeated."""
+        self._take(Verdict.REPEAT, st, self.state_gate, "state")
 
     def _take(self, verdict: Verdict, msg: Any, gate: InputGate, slot: str) -> None:
         if verdict is Verdict.REJECT:
@@ -154,8 +170,12 @@ class ControllerNode(common.StackNode):
         if verdict is Verdict.REPEAT:
             if self.cached is not None and self.cached.state_seq == gate.last_seq:
                 # a retransmitted sample: the same answer, unless a newer command (safe
-                # mode) went out since, which the receivers would see as reordered
-                if self.cached.seq == self.out_seq - 1:
+                # mode) went out since, which the receivers would see as reordered. Not in
+                # real time: there the plant offers sample 0 every period until the loop
+                # closes, and the offers queued while this process started (120 seen) came
+                # after an answer the plant gets (its subscription was matched first);
+                # answering each again held sample 1 up by 16 ms
+                if self.cached.seq == self.out_seq - 1 and not self.realtime:
                     self.send(self.cached)
             else:
                 # not answered yet (publishers were not matched when it first came): the
@@ -176,8 +196,7 @@ class ControllerNode(common.StackNode):
             return
         # a JointState has no sample number: each node counts its own in real time, so the
         # estimate of a sample is the one with its stamp (the ESO copies the state's)
-        if (common.stamp_ns(st) != common.stamp_ns(est)) if self.joint_reader is not None else \
-                st.seq != est.state_seq:
+        if (common.stamp_ns(st) != est[1]) if self.joint_reader is not None else st.seq != est[0]:
             return
         seq = st.seq
         if self.last_seq is not None and seq <= self.last_seq:
@@ -189,7 +208,7 @@ class ControllerNode(common.StackNode):
             return
         self.last_seq = seq
         now = self.now_s() if self.realtime else None
-        answer = self.core.step(seq, tuple(st.x), tuple(est.q), now, common.stamp_ns(st) * 1e-9)
+        answer = self.core.step(seq, tuple(st.x), est[2], now, common.stamp_ns(st) * 1e-9)
         if answer.note:
             # the fallback latched, gains swapped in, safe mode left: said once, and at once
             (self.get_logger().error if "observer diverging" in answer.note else self.get_logger().warning)(answer.note)

@@ -11,7 +11,8 @@ sample is answered from the cache; a sample that skips numbers (real time can lo
 samples, lockstep cannot) is counted and the observer is stepped across the gap
 (:meth:`~sccdc_controller.core.eso.ObserverRuntime.advance`). Counters go to ``diagnostics``.
 Where it shares a process with the controller (``compose.handoff``), it hands the controller
-each accepted sample and its estimate by call before publishing the estimate (:mod:`.handoff`).
+each accepted sample and its observer state by call before it builds and publishes the
+estimate, and the two share one state gate (:mod:`.handoff`).
 """
 
 from __future__ import annotations
@@ -65,10 +66,11 @@ class EsoNode(common.StackNode):
         elif handoff is not None and self.cfg.timing.mode == "realtime":
             # the controller subscribes to nothing: its watchdog's QoS events come through us
             self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state,
-                                                      common.watched_qos(self.cfg),
+                                                      common.input_qos(self.cfg, watched=True),
                                                       event_callbacks=handoff.state_events())
         else:
-            self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state, common.STACK_QOS)
+            self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state,
+                                                      common.input_qos(self.cfg, watched=False))
         watched: dict[str, Any] = {}
         if handoff is None:  # else the controller hands us each command it sends (handoff.py)
             if self.command_source.float64:
@@ -93,6 +95,8 @@ class EsoNode(common.StackNode):
         self.match = common.MatchGate(self, self.cfg, [common.Readers(self.pub, subscribers=int(handoff is None)),
                                                        common.Readers(self.diag_pub, subscribers=0)])
         self.pending: Config | None = None
+        if handoff is not None:
+            handoff.join()
         self.get_logger().info(f"observers {list(self.rt.bank.state_names)}")
 
     def accept(self, cfg: Config) -> str | None:
@@ -189,8 +193,10 @@ class EsoNode(common.StackNode):
             return
         if verdict is Verdict.REPEAT:
             if self.handoff is not None:
-                self.handoff.repeat(msg)
-            if self.cached is not None:
+                self.handoff.repeat(msg)  # the controller may not have answered it yet
+            if self.cached is not None and self.lockstep:
+                # real time repeats only sample 0, offered every period until the loop closes,
+                # and every reader of ours was matched before we published it: nothing to resend
                 self.pub.publish(self.cached)
             return
         self.trusted_snapshot = self.state_gate.snapshot()
@@ -212,6 +218,8 @@ class EsoNode(common.StackNode):
                                           "measured state")
         self.x_prev = x
         self.last_seq = seq
+        if self.handoff is not None:
+            self.handoff.sample(msg, self.q)  # the command first: it is what the plant waits for
         out = EsoEstimate()
         out.header.stamp = msg.header.stamp
         out.seq = self.out_seq
@@ -220,8 +228,6 @@ class EsoNode(common.StackNode):
         out.q = list(self.q)
         out.xe_hat = xe_hat_vector(self.rt.bank, self.q)
         self.cached = out
-        if self.handoff is not None:
-            self.handoff.sample(msg, out)  # the command first: it is what the plant waits for
         self.pub.publish(out)
         if seq % self.cfg.diagnostics.every == 0 or self.cmd_sources.reason:
             self.report(msg.header.stamp, seq)

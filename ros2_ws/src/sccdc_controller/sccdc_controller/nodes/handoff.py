@@ -5,17 +5,21 @@ between them costs a serialization, a DDS delivery and an executor dispatch each
 per sample, twice over (plant/state to the controller, eso/estimate to it) plus the
 command back to the ESO's watch. The link replaces those three deliveries with calls:
 
-- the ESO hands each sample and its estimate to the controller, which answers at once,
-  inside the ESO's callback; the estimate is published afterwards, for the recorder and
-  any other reader, so the state-to-command path holds one DDS hop in and one out;
+- the ESO hands each sample and its observer state ``q`` to the controller, which answers
+  at once, inside the ESO's callback; the estimate message is built and published
+  afterwards, for the recorder and any other reader, so the state-to-command path holds
+  one DDS hop in, one out, and no message built on the way but the command;
 - the controller hands each command it sends to the ESO's command watch.
 
 What guards the loop stays on that path: the ESO's input and publisher gates run on the
-sample first (a sample they refuse reaches no controller), the controller's own gates
-run on what it is handed (repeats, stamps, limits), and in real time the deadline and
-liveliness events of plant/state, now requested by the ESO's subscription, go to the
-controller's watchdog. The numbers are the same either way (the same calls on the same
-values), so a composed run still equals the offline simulator bit for bit.
+sample first (a sample they refuse reaches no controller). The state gate is one object
+shared by both nodes, so each sample is checked once (a second check of the same sample
+would only find it a repeat of itself) and the controller's diagnostics count what it
+counted; the controller's estimate gate still checks ``q`` (lengths, finiteness,
+magnitude, order). In real time the deadline and liveliness events of plant/state, now
+requested by the ESO's subscription, go to the controller's watchdog. The numbers are the
+same either way (the same calls on the same values), so a composed run still equals the
+offline simulator bit for bit.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 
-from sccdc_msgs.msg import ControlCommand, EsoEstimate, PlantState
+from sccdc_msgs.msg import ControlCommand, PlantState
 
 from ..core.config import Config
 from ..core.errors import ConfigError
@@ -42,6 +46,11 @@ class Handoff:
     def __init__(self) -> None:
         self.eso: EsoNode | None = None
         self.controller: ControllerNode | None = None
+
+    def join(self) -> None:
+        """Called by each node at the end of its construction: once both exist, one state gate."""
+        if self.eso is not None and self.controller is not None:
+            self.controller.state_gate = self.eso.state_gate
 
     def _controller(self) -> ControllerNode:
         if self.controller is None:
@@ -64,15 +73,13 @@ class Handoff:
 
         return SubscriptionEventCallbacks(deadline=deadline, liveliness=liveliness)
 
-    def sample(self, st: PlantState, est: EsoEstimate) -> None:
-        """A sample the ESO accepted, with its estimate: the controller answers it now."""
-        controller = self._controller()
-        controller.on_state(st)
-        controller.on_estimate(est)
+    def sample(self, st: PlantState, q: tuple[float, ...]) -> None:
+        """A sample the (shared) state gate passed as new, with ``q`` after it: answered now."""
+        self._controller().on_handed(st, q)
 
     def repeat(self, st: PlantState) -> None:
         """A sample the plant re-sent: the controller re-sends its answer (or answers, if it could not yet)."""
-        self._controller().on_state(st)
+        self._controller().on_handed_repeat(st)
 
     def command(self, cmd: ControlCommand) -> None:
         """A command the controller sent, to the ESO's watch of the command stream."""

@@ -95,7 +95,7 @@ class RecorderNode(common.StackNode):
         self.path.mkdir(parents=True)
         self.subs: dict[str, Any] = {}
         for topic in self.recorded:
-            qos = common.STOP_QOS if topic == topics.STOP else common.STACK_QOS
+            qos = common.STOP_QOS if topic == topics.STOP else common.recorder_qos(cfg)
             self.subs[topic] = self.create_subscription(_CLASSES[topic], topic, self._make_cb(topic), qos, raw=True)
         self.names = {t: sub.topic_name for t, sub in self.subs.items()}  # resolved: namespace and remaps
         self.qos_cache: dict[str, list[Qos]] = {}
