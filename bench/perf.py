@@ -11,8 +11,9 @@ Run: ``bin/sccdc-perf`` (a few minutes; writes ``docs/performance.md`` and
    ``scipy.integrate.solve_ivp`` driving the same sampled-data loop, and the direct-call
    floor (plant, ESO and law replaced by trivial functions);
 4. ROS lockstep loop: ``bench/ros_bench.py`` (raw rings vs the loop, both executors);
-5. real time at 1 kHz (three processes): period jitter, state-to-command latency and
-   missed deadlines, from the recorded bag;
+5. real time at 1 kHz and 500 Hz: period jitter, state-to-command latency and missed
+   deadlines, from the recorded bag; and the machine's own floor under them, a
+   cyclictest-like probe with nothing of the stack (``bench/rt_probe.py``);
 6. sweep scaling: M = 1, 10, 100, 1000 runs of Example 1 with 1 and 2 workers;
 7. a cProfile of the composed loop: what bounds the ROS loop.
 """
@@ -250,7 +251,8 @@ def ros_lockstep(cycles: int, repeats: int) -> dict[str, Any]:
 PINNED = ["realtime.cpu_plant=0", "realtime.cpu_control=1", "realtime.fifo_priority=50"]
 
 
-def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, handoff: bool = True) -> dict[str, Any]:
+def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, handoff: bool = True,
+             extra: tuple[str, ...] = ()) -> dict[str, Any]:
     """Real time (Example 2, started on its reference): the run's own ``realtime`` metrics.
 
     Jitter, latency and late commands are the plant's books (its wall clock at each tick
@@ -261,11 +263,13 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
 
     layout = " | ".join("+".join(g) for g in runner.process_groups(False, compose))
     label = (f"{1 / dt_s:g} Hz, {layout}{', pinned + SCHED_FIFO 50, recorder unpinned' if pinned else ''}"
-             f"{', estimate by topic' if not handoff and 'eso+controller' in layout else ''}")
+             f"{', estimate by topic' if not handoff and 'eso+controller' in layout else ''}"
+             f"{''.join(', ' + e.replace('=', ' ') for e in extra)}")
     print(f"5. real time: {label}, {cycles} cycles", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
-        sets = ["timing.mode=realtime", f"dt_s={dt_s}", "plant.x0=[0.0,1.5708,0.0]", *(PINNED if pinned else [])]
+        sets = ["timing.mode=realtime", f"dt_s={dt_s}", "plant.x0=[0.0,1.5708,0.0]", *(PINNED if pinned else []),
+                *extra]
         runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", cycles * dt_s, dt_s, bag, sets,
                          composed=False, quiet=True, stall_s=60.0, compose=compose, handoff=handoff)
         rt = analysis.realtime_section(bag, dt_s)
@@ -279,6 +283,19 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
           f"{rt['latency_p50_ms']:.3f} / p99 {rt['latency_p99_ms']:.3f} ms; late {rt['late']} of {rt['cycles']}; "
           f"safe-mode entries {rt['safe_mode_entries']}; messages the recorder lost {lost}", flush=True)
     return row
+
+
+def realtime_floor(cycles: int) -> list[dict[str, Any]]:
+    """The machine's floor under the real-time cases: ``bench/rt_probe.py``, one probe per CPU, 1 kHz."""
+    print(f"5. the machine's real-time floor: a SCHED_FIFO 50 probe on each CPU, 1 kHz, {cycles} periods",
+          flush=True)
+    out = subprocess.run([sys.executable, str(ROOT / "bench" / "rt_probe.py"), "--cycles", str(cycles)],
+                         check=True, capture_output=True, text=True).stdout
+    rows: list[dict[str, Any]] = json.loads(out)
+    for r in rows:
+        print(f"   CPU {r['cpu']}: woke > 0.5 ms late {r['late_over_0.5ms']} times, > 1 ms {r['late_over_1ms']}; "
+              f"p99 {r['p99_us']:.0f} us, max {r['max_us'] / 1e3:.1f} ms", flush=True)
+    return rows
 
 
 def sweep_scaling(sizes: tuple[int, ...], duration_s: float) -> list[dict[str, Any]]:
@@ -368,9 +385,14 @@ def main() -> int:
             realtime(5000 if args.quick else 100_000, 2e-3, (), True),
             # the in-process handoff's share, side by side: the control process with the estimate by topic
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True, handoff=False),
+            # the publishers' history as deep as it was until 2026-12-18 (1000; the default is 100)
+            realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True,
+                     extra=("realtime.queue_depth=1000",)),
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), False),
             realtime(2000 if args.quick else 20_000, 1e-3, (), False),
             realtime(1000 if args.quick else 4000, 5e-3, (), False)],
+        # nothing of the stack: how often this machine itself keeps a pinned FIFO thread from waking on time
+        "realtime_floor": lambda: realtime_floor(5000 if args.quick else 100_000),
         # 0.4 s runs (a tenth of Example 1's sweep.duration_s): what a study costs per run, and the
         # engine's overhead against that
         "sweep": lambda: sweep_scaling((10, 100) if args.quick else (10, 100, 1000), 0.4),

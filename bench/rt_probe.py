@@ -1,0 +1,74 @@
+"""The machine's own real-time floor: a cyclictest-like probe, one process per CPU (not a test).
+
+Each probe pins itself to one CPU, takes SCHED_FIFO at the stack's priority, sleeps to
+each period boundary and records how late it woke. Nothing of the stack runs: no ROS, no
+DDS, no recorder. A wake-up more than half a period late on the control CPU is a stall the
+stack could not have answered in time either, so the probe's count is the floor under the
+stack's late commands on this machine.
+
+Run: ``python bench/rt_probe.py --cycles 100000`` (``bin/sccdc-perf`` runs it beside the
+real-time cases). Prints one JSON document: per CPU, wake-ups late by more than 0.1, 0.5 and
+1 ms, the p99 and the largest lateness.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from typing import Any
+
+
+def probe(cpu: int, priority: int, cycles: int, dt_s: float) -> dict[str, Any]:
+    """Wake at ``cycles`` period boundaries on ``cpu``; how late each wake-up came."""
+    os.sched_setaffinity(0, {cpu})
+    if priority > 0:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    period_ns = round(dt_s * 1e9)
+    late_us: list[float] = []
+    due = time.monotonic_ns() + period_ns
+    for _ in range(cycles):
+        wait = due - time.monotonic_ns()
+        if wait > 0:
+            time.sleep(wait / 1e9)
+        late_us.append((time.monotonic_ns() - due) / 1e3)
+        due += period_ns
+    late_us.sort()
+    return {"cpu": cpu, "priority": priority, "cycles": cycles, "dt_s": dt_s,
+            "late_over_0.1ms": sum(v > 100 for v in late_us), "late_over_0.5ms": sum(v > 500 for v in late_us),
+            "late_over_1ms": sum(v > 1000 for v in late_us),
+            "p99_us": late_us[int(0.99 * (len(late_us) - 1))], "max_us": late_us[-1]}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cycles", type=int, default=100_000)
+    ap.add_argument("--dt-s", type=float, default=1e-3)
+    ap.add_argument("--priority", type=int, default=50, help="SCHED_FIFO priority (0: the normal scheduler)")
+    ap.add_argument("--cpus", default="0,1", help="one probe per CPU, all at once")
+    ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # a single probe, as a child
+    args = ap.parse_args()
+    if args.one is not None:
+        print(json.dumps(probe(args.one, args.priority, args.cycles, args.dt_s)))
+        return 0
+    cpus = [int(c) for c in args.cpus.split(",")]
+    children = [subprocess.Popen([sys.executable, __file__, "--one", str(c), "--cycles", str(args.cycles),
+                                  "--dt-s", str(args.dt_s), "--priority", str(args.priority)],
+                                 stdout=subprocess.PIPE, text=True) for c in cpus]
+    results = []
+    for child in children:
+        out, _ = child.communicate()
+        if child.returncode != 0:
+            print(f"rt_probe: the probe exited with code {child.returncode} (SCHED_FIFO needs CAP_SYS_NICE)",
+                  file=sys.stderr)
+            return 1
+        results.append(json.loads(out))
+    print(json.dumps(results))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
