@@ -293,7 +293,8 @@ def realtime_floor(cycles: int) -> list[dict[str, Any]]:
                          check=True, capture_output=True, text=True).stdout
     rows: list[dict[str, Any]] = json.loads(out)
     for r in rows:
-        print(f"   CPU {r['cpu']}: woke > 0.5 ms late {r['late_over_0.5ms']} times, > 1 ms {r['late_over_1ms']}; "
+        print(f"   CPU {r['cpu']}: woke > 0.5 ms late {r['late_over_0.5ms']} times, > 1 ms {r['late_over_1ms']}, "
+              f"> 2 ms {r['late_over_2ms']}; "
               f"p99 {r['p99_us']:.0f} us, max {r['max_us'] / 1e3:.1f} ms", flush=True)
     return rows
 

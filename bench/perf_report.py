@@ -124,11 +124,12 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
               "process per CPU pinned at SCHED_FIFO 50, sleeping to each 1 ms boundary (as cyclictest does). "
               "A wake-up more than half a period late is a stall no stack on this machine could have answered "
               "in time.", "",
-              "| CPU | periods | woke > 0.1 ms late | > 0.5 ms | > 1 ms | p99 us | max ms |",
-              "|---|---|---|---|---|---|---|"]
+              "| CPU | periods | woke > 0.1 ms late | > 0.5 ms | > 1 ms | > 2 ms | p99 us | max ms |",
+              "|---|---|---|---|---|---|---|---|"]
         for r in floor:
             L.append(f"| {r['cpu']} | {r['cycles']} | {r['late_over_0.1ms']} | {r['late_over_0.5ms']} | "
-                     f"{r['late_over_1ms']} | {r['p99_us']:.0f} | {r['max_us'] / 1e3:.1f} |")
+                     f"{r['late_over_1ms']} | {r.get('late_over_2ms', '—')} | {r['p99_us']:.0f} | "
+                     f"{r['max_us'] / 1e3:.1f} |")
         L.append("")
     L += ["## 6. Sweep scaling (Example 1, runs of `sweep.duration_s = 0.4` s)", "",
           "| runs M | local, 1 worker s | local, 2 workers s | speed-up | Dask LocalCluster, 1 worker s | "

@@ -7,8 +7,8 @@ stack could not have answered in time either, so the probe's count is the floor 
 stack's late commands on this machine.
 
 Run: ``python bench/rt_probe.py --cycles 100000`` (``bin/sccdc-perf`` runs it beside the
-real-time cases). Prints one JSON document: per CPU, wake-ups late by more than 0.1, 0.5 and
-1 ms, the p99 and the largest lateness.
+real-time cases). Prints one JSON document: per CPU, wake-ups late by more than 0.1, 0.5, 1
+and 2 ms, the p99 and the largest lateness.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def probe(cpu: int, priority: int, cycles: int, dt_s: float) -> dict[str, Any]:
     late_us.sort()
     return {"cpu": cpu, "priority": priority, "cycles": cycles, "dt_s": dt_s,
             "late_over_0.1ms": sum(v > 100 for v in late_us), "late_over_0.5ms": sum(v > 500 for v in late_us),
-            "late_over_1ms": sum(v > 1000 for v in late_us),
+            "late_over_1ms": sum(v > 1000 for v in late_us), "late_over_2ms": sum(v > 2000 for v in late_us),
             "p99_us": late_us[int(0.99 * (len(late_us) - 1))], "max_us": late_us[-1]}
 
 

@@ -171,10 +171,10 @@ class ControllerNode(common.StackNode):
             if self.cached is not None and self.cached.state_seq == gate.last_seq:
                 # a retransmitted sample: the same answer, unless a newer command (safe
                 # mode) went out since, which the receivers would see as reordered. Not in
-                # real time: there the plant offers sample 0 every period until the loop
-                # closes, and the offers queued while this process started (120 seen) came
-                # after an answer the plant gets (its subscription was matched first);
-                # answering each again held sample 1 up by 16 ms
+                # real time: there the plant offers sample 0 until the loop closes, and the
+                # offers queued while this process started (about 40 at 1 kHz) came after an
+                # answer the plant gets (its subscription was matched first); answering each
+                # again held sample 1 up by 7-15 ms
                 if self.cached.seq == self.out_seq - 1 and not self.realtime:
                     self.send(self.cached)
             else:

@@ -7,8 +7,10 @@ the command topic; the command stream is still watched, and a command the plant 
 apply is counted (saturation shows there). Every input passes the core's input gate
 first and its publisher gate (a second publisher of ``plant/state`` or
 ``controller/command`` is an untrusted source: nothing is estimated from it); a repeated
-sample is answered from the cache; a sample that skips numbers (real time can lose
-samples, lockstep cannot) is counted and the observer is stepped across the gap
+sample is answered from the cache in lockstep (in real time every reader was matched
+before the first answer, so none needs it again); a sample that skips numbers (real time
+can lose samples, and its inputs keep only the newest, ``realtime.input_depth``;
+lockstep cannot) is counted and the observer is stepped across the gap
 (:meth:`~sccdc_controller.core.eso.ObserverRuntime.advance`). Counters go to ``diagnostics``.
 Where it shares a process with the controller (``compose.handoff``), it hands the controller
 each accepted sample and its observer state by call before it builds and publishes the
@@ -195,8 +197,8 @@ class EsoNode(common.StackNode):
             if self.handoff is not None:
                 self.handoff.repeat(msg)  # the controller may not have answered it yet
             if self.cached is not None and self.lockstep:
-                # real time repeats only sample 0, offered every period until the loop closes,
-                # and every reader of ours was matched before we published it: nothing to resend
+                # real time repeats only sample 0, offered until the loop closes, and every
+                # reader of ours was matched before we published it: nothing to resend
                 self.pub.publish(self.cached)
             return
         self.trusted_snapshot = self.state_gate.snapshot()
