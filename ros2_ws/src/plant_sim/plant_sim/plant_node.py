@@ -9,8 +9,8 @@ nodes answer repeats from their cache), which covers discovery races at start-up
 
 Real time (``timing.mode: realtime``): sample 0 is offered every half watchdog deadline
 until the first command answers it (the plant does not run open-loop while the nodes
-discover each other); from then on a wall-clock timer of period ``dt_s`` integrates with the latest
-command held and publishes every sample, as a sampled real plant would. The bag's time
+discover each other); from then on a wall-clock timer of period ``dt_s`` integrates with
+the latest command held and publishes every sample, as a sampled real plant would. The bag's time
 base is then the system clock: every stamp is wall time, and no ``clock`` is published.
 
 Commands are trusted only while ``controller/command`` has exactly the expected number of

@@ -99,9 +99,9 @@ def input_qos(cfg: cfgmod.Config, watched: bool) -> QoSProfile:
     Lockstep: STACK_QOS (every sample, in order). Real time: :func:`watched_qos` (with
     ``watched``, the watchdog's policies) or :func:`stream_qos`, keeping the last
     ``realtime.input_depth``. A real-time loop acts on the newest sample: after a stall,
-    working through the queued ones made each command a period late (and at start-up, the
-    plant's offers of sample 0 queued while the control process started, about 100 of them
-    at 1 kHz, held sample 1 up by 15 ms).
+    working through the queued ones made each command a period late. (It did not stop the
+    plant's repeated offers of sample 0 from queueing at start-up, about 40 at 1 kHz with
+    depth 1: the plant offers less often now, and real time does not answer them again.)
     """
     if cfg.timing.mode != "realtime":
         return STACK_QOS
