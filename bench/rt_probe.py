@@ -26,6 +26,7 @@ def probe(cpu: int, priority: int, cycles: int, dt_s: float) -> dict[str, Any]:
     """Wake at ``cycles`` period boundaries on ``cpu``; how late each wake-up came."""
     os.sched_setaffinity(0, {cpu})
     if priority > 0:
+        # PermissionError without CAP_SYS_NICE or an rtprio limit: main() says so in one line
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     period_ns = round(dt_s * 1e9)
     late_us: list[float] = []
@@ -52,20 +53,22 @@ def main() -> int:
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # a single probe, as a child
     args = ap.parse_args()
     if args.one is not None:
-        print(json.dumps(probe(args.one, args.priority, args.cycles, args.dt_s)))
+        try:
+            print(json.dumps(probe(args.one, args.priority, args.cycles, args.dt_s)))
+        except (PermissionError, OSError) as exc:
+            print(f"rt_probe: CPU {args.one}, SCHED_FIFO {args.priority}: {exc} (needs CAP_SYS_NICE or an rtprio "
+                  "limit; valid without them: --priority 0; CPUs: 0 to os.cpu_count() - 1)", file=sys.stderr)
+            return 2
         return 0
     cpus = [int(c) for c in args.cpus.split(",")]
     children = [subprocess.Popen([sys.executable, __file__, "--one", str(c), "--cycles", str(args.cycles),
                                   "--dt-s", str(args.dt_s), "--priority", str(args.priority)],
                                  stdout=subprocess.PIPE, text=True) for c in cpus]
-    results = []
-    for child in children:
-        out, _ = child.communicate()
-        if child.returncode != 0:
-            print(f"rt_probe: the probe exited with code {child.returncode} (SCHED_FIFO needs CAP_SYS_NICE)",
-                  file=sys.stderr)
-            return 1
-        results.append(json.loads(out))
+    outs = [child.communicate()[0] for child in children]
+    failed = [child.returncode for child in children if child.returncode != 0]
+    if failed:
+        return failed[0]  # the child said why
+    results = [json.loads(out) for out in outs]
     print(json.dumps(results))
     return 0
 
