@@ -289,9 +289,12 @@ def realtime_floor(cycles: int) -> list[dict[str, Any]]:
     """The machine's floor under the real-time cases: ``bench/rt_probe.py``, one probe per CPU, 1 kHz."""
     print(f"5. the machine's real-time floor: a SCHED_FIFO 50 probe on each CPU, 1 kHz, {cycles} periods",
           flush=True)
-    out = subprocess.run([sys.executable, str(ROOT / "bench" / "rt_probe.py"), "--cycles", str(cycles)],
-                         check=True, capture_output=True, text=True).stdout
-    rows: list[dict[str, Any]] = json.loads(out)
+    proc = subprocess.run([sys.executable, str(ROOT / "bench" / "rt_probe.py"), "--cycles", str(cycles)],
+                          check=False, capture_output=True, text=True)
+    if proc.returncode != 0:  # no SCHED_FIFO here, say: the report then has no floor table
+        print(f"   not measured: {proc.stderr.strip()}", flush=True)
+        return []
+    rows: list[dict[str, Any]] = json.loads(proc.stdout)
     for r in rows:
         print(f"   CPU {r['cpu']}: woke > 0.5 ms late {r['late_over_0.5ms']} times, > 1 ms {r['late_over_1ms']}, "
               f"> 2 ms {r['late_over_2ms']}; "
