@@ -23,10 +23,12 @@ from typing import Any
 
 
 def probe(cpu: int, priority: int, cycles: int, dt_s: float) -> dict[str, Any]:
-    """Wake at ``cycles`` period boundaries on ``cpu``; how late each wake-up came."""
+    """Wake at ``cycles`` period boundaries on ``cpu``; how late each wake-up came.
+
+    Raises PermissionError where SCHED_FIFO is not permitted (``main`` says so in one line).
+    """
     os.sched_setaffinity(0, {cpu})
     if priority > 0:
-        # PermissionError without CAP_SYS_NICE or an rtprio limit: main() says so in one line
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     period_ns = round(dt_s * 1e9)
     late_us: list[float] = []
@@ -44,32 +46,56 @@ def probe(cpu: int, priority: int, cycles: int, dt_s: float) -> dict[str, Any]:
             "p99_us": late_us[int(0.99 * (len(late_us) - 1))], "max_us": late_us[-1]}
 
 
+def _bounded(kind: type, lo: float, hi: float) -> Any:
+    """An argparse type: ``kind`` within [lo, hi], else an error naming the range (exit 2)."""
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a {kind.__name__}") from None
+        if not lo <= value <= hi:  # a NaN fails this too
+            raise argparse.ArgumentTypeError(f"{text} is outside [{lo:g}, {hi:g}]")
+        return value
+    return parse
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cycles", type=int, default=100_000)
-    ap.add_argument("--dt-s", type=float, default=1e-3)
-    ap.add_argument("--priority", type=int, default=50, help="SCHED_FIFO priority (0: the normal scheduler)")
-    ap.add_argument("--cpus", default="0,1", help="one probe per CPU, all at once")
+    ap.add_argument("--cycles", type=_bounded(int, 1, 10**9), default=100_000)
+    ap.add_argument("--dt-s", type=_bounded(float, 1e-5, 10.0), default=1e-3)
+    ap.add_argument("--priority", type=_bounded(int, 0, 99), default=50,
+                    help="SCHED_FIFO priority (0: the normal scheduler)")
+    ap.add_argument("--cpus", default="0,1", help="one probe per CPU, all at once (comma-separated)")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # a single probe, as a child
     args = ap.parse_args()
-    if args.one is not None:
-        try:
-            print(json.dumps(probe(args.one, args.priority, args.cycles, args.dt_s)))
-        except (PermissionError, OSError) as exc:
-            print(f"rt_probe: CPU {args.one}, SCHED_FIFO {args.priority}: {exc} (needs CAP_SYS_NICE or an rtprio "
-                  "limit; valid without them: --priority 0; CPUs: 0 to os.cpu_count() - 1)", file=sys.stderr)
+    allowed = sorted(os.sched_getaffinity(0))
+    try:
+        if args.one is not None:
+            try:
+                print(json.dumps(probe(args.one, args.priority, args.cycles, args.dt_s)))
+            except PermissionError as exc:
+                print(f"rt_probe: SCHED_FIFO {args.priority} on CPU {args.one}: {exc} (it needs CAP_SYS_NICE or "
+                      "an rtprio limit; valid without them: --priority 0)", file=sys.stderr)
+                return 2
+            return 0
+        cpus = [c.strip() for c in args.cpus.split(",")]
+        if not all(c.isdigit() and int(c) in allowed for c in cpus) or len(set(cpus)) != len(cpus):
+            print(f"rt_probe: --cpus {args.cpus!r}: expected distinct CPUs of this process, of {allowed}",
+                  file=sys.stderr)
             return 2
-        return 0
-    cpus = [int(c) for c in args.cpus.split(",")]
-    children = [subprocess.Popen([sys.executable, __file__, "--one", str(c), "--cycles", str(args.cycles),
-                                  "--dt-s", str(args.dt_s), "--priority", str(args.priority)],
-                                 stdout=subprocess.PIPE, text=True) for c in cpus]
-    outs = [child.communicate()[0] for child in children]
+        children = [subprocess.Popen([sys.executable, __file__, "--one", c, "--cycles", str(args.cycles),
+                                      "--dt-s", str(args.dt_s), "--priority", str(args.priority)],
+                                     stdout=subprocess.PIPE, text=True) for c in cpus]
+        outs = [child.communicate()[0] for child in children]
+    except KeyboardInterrupt:
+        return 128 + 2
+    except OSError as exc:  # a probe that could not be started
+        print(f"rt_probe: internal error: {exc}", file=sys.stderr)
+        return 3
     failed = [child.returncode for child in children if child.returncode != 0]
     if failed:
         return failed[0]  # the child said why
-    results = [json.loads(out) for out in outs]
-    print(json.dumps(results))
+    print(json.dumps([json.loads(out) for out in outs]))
     return 0
 
 
