@@ -52,7 +52,8 @@ def node_a(n_cycles: int) -> tuple[Node, dict[str, float]]:
 def node_b() -> Node:
     node = Node("ring_b")
     pub = node.create_publisher(EsoEstimate, "ring/estimate", STACK_QOS)
-    out = EsoEstimate(q=[0.4, 0.0, 20.0, 0.0], xe_hat=[0.0, 0.0])
+    out = EsoEstimate(q=[0.4, 0.0, 20.0, 0.0], xe_hat=[0.0, 0.0], q_next=[0.4, 0.0, 20.0, 0.0],
+                      q_next_du=[0.0, 0.0, 0.0, 1e-5])
     node.create_subscription(PlantState, "ring/state", lambda m: pub.publish(out), STACK_QOS)
     return node
 

@@ -109,3 +109,30 @@ def test_hurwitz_check_names_the_observer_parameter() -> None:
     })
     findings = build_eso(cfg3, build_plant(cfg3)).hurwitz_findings(cfg3)
     assert len(findings) == 1 and "eso.l_position" in findings[0]
+
+
+def test_split_step_with_a_held_input_equals_the_first_order_hold_formula() -> None:
+    # x' = 2 u - x + d: the drift holds the input, which only the second half may add;
+    # predict-then-correct must equal q_{k+1} = Phi q_k + Gamma0 w_k + Gamma1 (w_{k+1} - w_k)
+    # with w = (x, 2 u - x), and the input's coefficient b must be (Gamma0 - Gamma1) dw/du
+    omega, dt = 40.0, 1e-3
+    cfg = make_config({
+        "dt_s": dt, "duration_s": 1.0, "plant.order": 1, "plant.mu": ["2"], "plant.G": ["-x1"],
+        "plant.delta": ["0"], "plant.x0": [0.0], "plant.k_c": [1e6], "reference.x1d": "0",
+        "eso.kind": ["eso2"], "eso.omega": [omega], "sccdc.k": [1.0], "sccdc.b": [1.0],
+        "sccdc.L": [1.0], "fnrcdc.k": [1.0], "flc.k": [1.0], "rfc.k": [1.0],
+    })
+    bank = build_eso(cfg, build_plant(cfg))
+    predict, correct = bank.compile_split(cfg)
+    (a, b_in), = bank.matrices(cfg)
+    phi, g0, g1 = foh_discretize(a, b_in, dt)
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        x_k, x_k1, u = (float(v) for v in rng.normal(size=3))
+        q = tuple(float(v) for v in rng.normal(size=2))
+        w_k, w_k1 = np.array([x_k, 2 * u - x_k]), np.array([x_k1, 2 * u - x_k1])
+        want = phi @ np.array(q) + g0 @ w_k + g1 @ (w_k1 - w_k)
+        pb = predict((x_k,), q, ())
+        np.testing.assert_allclose(pb[2:], (g0 - g1) @ np.array([0.0, 2.0]), rtol=1e-12, atol=1e-15)
+        got = correct((x_k1,), (u,), pb[:2], pb[2:], ())
+        np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-12)

@@ -227,6 +227,55 @@ def test_fresh_controller_node_reproduces_recorded_commands(
     harness.close()
 
 
+def test_the_controller_answers_a_sample_before_its_estimate_with_the_esos_q_to_the_bit(
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    # only the estimate of the sample before is in: the controller finishes the observer's
+    # step itself (EsoEstimate.q_next), and must land on the q the ESO published for the
+    # sample, and on the command that was recorded
+    h, _config, _sets, states, estimates = _golden_controller(tmp_path, ros_context)
+    recorded = {m.state_seq: m.u for m in _recorded(GOLDEN / "example1_sccdc", "/controller/command")}
+    h.step(_to_rclpy(states[0], PlantState), _to_rclpy(estimates[0], EsoEstimate))
+    for s in states[1:40]:
+        h.state_pub.publish(_to_rclpy(s, PlantState))
+        _spin_until(h.ex, lambda k=s.seq: k in h.commands)
+        assert h.node.finished_q == (s.seq, tuple(estimates[s.seq].q))
+        assert h.commands[s.seq] == recorded[s.seq]
+        h.est_pub.publish(_to_rclpy(estimates[s.seq], EsoEstimate))
+        _spin_until(h.ex, lambda k=s.seq: h.node.est_gate.last_seq == k)
+    assert h.node.counters["finished_here"] == 39 and h.node.finishing
+    h.close()
+
+
+def test_an_estimate_finished_here_unlike_the_esos_is_reported_and_every_later_sample_waits_for_the_eso(
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    h, _config, _sets, states, estimates = _golden_controller(tmp_path, ros_context)
+    diags: list[Any] = []
+    h.probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(m.status), STACK_QOS)
+    recorded = {m.state_seq: m.u for m in _recorded(GOLDEN / "example1_sccdc", "/controller/command")}
+    h.feed(states[:9], estimates)
+    off = _to_rclpy(estimates[9], EsoEstimate)
+    off.q_next = [v + 1e-3 for v in off.q_next]  # as an ESO with other gains would continue
+    h.step(_to_rclpy(states[9], PlantState), off)
+    h.state_pub.publish(_to_rclpy(states[10], PlantState))
+    _spin_until(h.ex, lambda: 10 in h.commands)
+    assert h.commands[10] != recorded[10]  # the one sample answered before the difference could show
+    h.est_pub.publish(_to_rclpy(estimates[10], EsoEstimate))
+    _spin_until(h.ex, lambda: any(d.level == DiagnosticStatus.ERROR and "differs from the ESO" in d.message
+                                  for d in diags))
+    assert not h.node.finishing
+    h.state_pub.publish(_to_rclpy(states[11], PlantState))
+    _spin_until(h.ex, lambda: h.node.state_gate.last_seq == 11)
+    assert 11 not in h.commands  # waits for the ESO's estimate of sample 11
+    h.est_pub.publish(_to_rclpy(estimates[11], EsoEstimate))
+    _spin_until(h.ex, lambda: 11 in h.commands)
+    assert h.commands[11] == recorded[11]
+    h.close()
+
+
 def _to_rclpy(msg: Any, cls: Any) -> Any:
     """A rosbags-decoded message as the rclpy message class (same fields)."""
     out = cls()
@@ -270,10 +319,17 @@ class _ControllerHarness:
         _spin_until(self.ex, lambda: state.seq in self.commands)
         return self.commands[state.seq]
 
-    def feed(self, states: list[Any], estimates: dict[int, Any]) -> None:
-        """Step through golden-bag samples (rosbags messages), each with its estimate."""
+    def feed(self, states: list[Any], estimates: dict[int, Any], finish: bool = True) -> None:
+        """Step through golden-bag samples (rosbags messages), each with its estimate.
+
+        ``finish=False`` strips the next step's first half from the estimates, so the
+        controller answers each sample from the estimate fed with it, not its own.
+        """
         for s in states:
-            self.step(_to_rclpy(s, PlantState), _to_rclpy(estimates[s.seq], EsoEstimate))
+            est = _to_rclpy(estimates[s.seq], EsoEstimate)
+            if not finish:
+                est.q_next, est.q_next_du = [], []
+            self.step(_to_rclpy(s, PlantState), est)
 
     def set(self, name: str, value: Any) -> tuple[bool, str]:
         pv = ParameterValue()
@@ -777,7 +833,7 @@ def test_diverging_observer_switches_the_controller_to_the_documented_fallback(
     h, config, sets, states, estimates = _golden_controller(tmp_path, ros_context)
     diags: list[Any] = []
     h.probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(m.status), STACK_QOS)
-    h.feed(states[:20], estimates)
+    h.feed(states[:20], estimates, finish=False)  # sample 20 then waits for the (bad) estimate of its own
     assert not h.node.core.degraded  # a healthy observer: innovations ~1e-4 against a limit of 0.05 k_c
     bad = _to_rclpy(estimates[20], EsoEstimate)
     q = list(bad.q)

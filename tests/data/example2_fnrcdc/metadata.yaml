@@ -49,7 +49,7 @@ rosbag2_bagfile_information:
               sec: 9223372036
               nsec: 854775807
             avoid_ros_namespace_conventions: false
-        type_description_hash: RIHS01_dd8523fdc7efd89feab20c579b2c52ee660f59f1c958421160bcc3e856019231
+        type_description_hash: RIHS01_c9e31a199dd94024e7cc59d8566beefbf7d360e745b0b65dc26f37d9ff19a904
       message_count: 201
     - topic_metadata:
         name: /controller/command

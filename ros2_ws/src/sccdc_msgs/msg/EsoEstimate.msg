@@ -9,3 +9,10 @@ uint64 state_seq
 float64[] q
 # Estimates of the lumped disturbances Delta_1..Delta_n (0 for channels without ESO).
 float64[] xe_hat
+# The observer state of the next sample, less what its input and measurement add
+# (EsoBank.compile_split): q_{k+1} = q_next + q_next_du * u_k + Gamma1 w(x_{k+1}, u_k), with
+# u_k the input the plant applies until then (PlantState.u_applied of sample k+1). A
+# controller with that sample in hand finishes the estimate itself and need not wait for
+# the next one: a cycle one hop shorter. Laid out as q.
+float64[] q_next
+float64[] q_next_du

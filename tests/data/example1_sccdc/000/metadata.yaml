@@ -22,7 +22,22 @@ rosbag2_bagfile_information:
     - message_count: 201
       topic_metadata:
         name: /plant/state
-        offered_qos_profiles: []
+        offered_qos_profiles:
+          - avoid_ros_namespace_conventions: false
+            deadline:
+              nsec: 854775807
+              sec: 9223372036
+            depth: 0
+            durability: volatile
+            history: unknown
+            lifespan:
+              nsec: 854775807
+              sec: 9223372036
+            liveliness: automatic
+            liveliness_lease_duration:
+              nsec: 854775807
+              sec: 9223372036
+            reliability: reliable
         serialization_format: cdr
         type: sccdc_msgs/msg/PlantState
         type_description_hash: RIHS01_c78d8a7080c3744c00cc35da8807a2f6e04c9519af2dcdbc6992ec48a2b95ac0
@@ -47,7 +62,7 @@ rosbag2_bagfile_information:
             reliability: reliable
         serialization_format: cdr
         type: sccdc_msgs/msg/EsoEstimate
-        type_description_hash: RIHS01_dd8523fdc7efd89feab20c579b2c52ee660f59f1c958421160bcc3e856019231
+        type_description_hash: RIHS01_c9e31a199dd94024e7cc59d8566beefbf7d360e745b0b65dc26f37d9ff19a904
     - message_count: 201
       topic_metadata:
         name: /controller/command
@@ -126,13 +141,43 @@ rosbag2_bagfile_information:
               nsec: 854775807
               sec: 9223372036
             reliability: reliable
+          - avoid_ros_namespace_conventions: false
+            deadline:
+              nsec: 854775807
+              sec: 9223372036
+            depth: 0
+            durability: volatile
+            history: unknown
+            lifespan:
+              nsec: 854775807
+              sec: 9223372036
+            liveliness: automatic
+            liveliness_lease_duration:
+              nsec: 854775807
+              sec: 9223372036
+            reliability: reliable
         serialization_format: cdr
         type: diagnostic_msgs/msg/DiagnosticArray
         type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
     - message_count: 201
       topic_metadata:
         name: /clock
-        offered_qos_profiles: []
+        offered_qos_profiles:
+          - avoid_ros_namespace_conventions: false
+            deadline:
+              nsec: 854775807
+              sec: 9223372036
+            depth: 0
+            durability: volatile
+            history: unknown
+            lifespan:
+              nsec: 854775807
+              sec: 9223372036
+            liveliness: automatic
+            liveliness_lease_duration:
+              nsec: 854775807
+              sec: 9223372036
+            reliability: reliable
         serialization_format: cdr
         type: rosgraph_msgs/msg/Clock
         type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564

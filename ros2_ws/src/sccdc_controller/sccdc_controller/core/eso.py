@@ -29,7 +29,10 @@ varying linearly between two consecutive samples (first-order hold), with the in
     w_k = w(x_k, u_k),  w_{k+1} = w(x_{k+1}, u_k)
 
 (:func:`.linalg.foh_discretize`). The update runs when ``x_{k+1}`` is measured, so it is
-causal, and ``q_{k+1}`` is the estimate for the controller's ``u_{k+1}``. A zero-order
+causal, and ``q_{k+1}`` is the estimate for the controller's ``u_{k+1}``. It is evaluated
+in two halves (:meth:`EsoBank.compile_split`): what sample ``k`` alone decides, and what
+``u_k`` and ``x_{k+1}`` add; the ESO node publishes the first with its estimate, and the
+controller can finish ``q_{k+1}`` on its own. A zero-order
 hold of the measurement would delay it by half a period, and the observer's
 ``l omega^p`` gains amplify that lag into the estimates (with eq. (34) at
 ``omega = 150 rad/s`` and ``dt = 1e-4 s``, into a 1.4e-2 tracking error of FNRCDC); the
@@ -213,14 +216,33 @@ class EsoBank:
                 )
         return bad
 
-    def compile_step(self, cfg: Config) -> Callable[..., State]:
-        """``step(x_k, x_k1, u_k, q_k, c) -> q_{k+1}``, exact for FOH measurements (module doc)."""
+    def compile_split(self, cfg: Config) -> tuple[Callable[..., State], Callable[..., State]]:
+        """``(predict, correct)``: the step of :meth:`compile_step` in the two halves its inputs arrive in.
+
+        ``predict(x_k, q_k, c) -> (p..., b...)`` is everything of ``q_{k+1}`` known at sample
+        ``k`` but the input; ``correct(x_k1, (u_k,), p, b, c) -> q_{k+1}`` adds the input and the
+        measurement::
+
+            p = Phi q_k + (Gamma0 - Gamma1) w(x_k, 0)
+            b = (Gamma0 - Gamma1) dw/du (x_k)
+            q_{k+1} = p + b u_k + Gamma1 w(x_{k+1}, u_k)
+
+        exact, since the drift is affine in ``u`` (``mu_n u + G_n``); ``dw/du`` is the graph's
+        own derivative. The split lets the ESO publish ``(p, b)`` with its estimate of sample
+        ``k`` and the controller finish ``q_{k+1}`` itself the moment ``x_{k+1}`` arrives, one
+        hop fewer per cycle; both halves are these compiled functions on the same values, so
+        the controller's ``q_{k+1}`` is the ESO's to the bit.
+        """
         p = self.plant
         g = p.graph
         u = g.var(symbols.INPUT)
+        zero = g.const(0.0)
         new_vars = tuple(symbols.next_state(i) for i in range(1, p.n + 1))
         to_next = {v: g.var(nv) for v, nv in zip(p.state_vars, new_vars, strict=True)}
-        outputs: list[int] = []
+        prior: list[int] = []
+        slope: list[int] = []
+        post: list[int] = []
+        row_k = 0
         for ch, (a, b) in zip(self.channels, self.matrices(cfg), strict=True):
             phi, gamma0, gamma1 = foh_discretize(a, b, cfg.dt_s)
             i = ch.index
@@ -228,18 +250,37 @@ class EsoBank:
                 w_now = [p.x(i), p.known_drift(i, u)]
             else:
                 w_now = [p.x(i - 1), p.G[i - 2], p.known_drift(i, u)]
+            w_free = [g.substitute(w, {symbols.INPUT: zero}) for w in w_now]
+            w_du = [g.diff(w, u) for w in w_now]
             w_next = [g.substitute(w, to_next) for w in w_now]
             q = [g.var(name) for name in ch.state_names]
             for row in range(len(q)):
+                d = gamma0[row] - gamma1[row]
                 terms = [g.mul(g.const(phi[row, j]), q[j]) for j in range(len(q))]
-                for j, (wk, wk1) in enumerate(zip(w_now, w_next, strict=True)):
-                    terms.append(g.mul(g.const(gamma0[row, j] - gamma1[row, j]), wk))
-                    terms.append(g.mul(g.const(gamma1[row, j]), wk1))
-                outputs.append(g.sum(terms))
-        groups = (p.state_vars, new_vars, (symbols.INPUT,), self.state_names, p.constant_vars)
-        if not outputs:
-            return lambda x, x_next, u, q, c: ()
-        return compile_function(g, outputs, groups, name="eso_step")
+                terms += [g.mul(g.const(d[j]), wf) for j, wf in enumerate(w_free)]
+                prior.append(g.sum(terms))
+                slope.append(g.sum([g.mul(g.const(d[j]), wd) for j, wd in enumerate(w_du)]))
+                terms = [g.var(symbols.eso_prior(row_k)), g.mul(g.var(symbols.eso_prior_du(row_k)), u)]
+                terms += [g.mul(g.const(gamma1[row, j]), wn) for j, wn in enumerate(w_next)]
+                post.append(g.sum(terms))
+                row_k += 1
+        if not post:
+            return (lambda x, q, c: ()), (lambda x_next, u, p_, b_, c: ())
+        nq = row_k
+        predict = compile_function(g, prior + slope, (p.state_vars, self.state_names, p.constant_vars),
+                                   name="eso_predict")
+        correct = compile_function(
+            g, post, (new_vars, (symbols.INPUT,), tuple(symbols.eso_prior(r) for r in range(nq)),
+                      tuple(symbols.eso_prior_du(r) for r in range(nq)), p.constant_vars), name="eso_correct")
+        return predict, correct
+
+    def compile_step(self, cfg: Config) -> Callable[..., State]:
+        """``step(x_k, x_k1, u_k, q_k, c) -> q_{k+1}``, exact for FOH measurements (module doc).
+
+        The two halves of :meth:`compile_split` in a row, so an observer stepped here, one
+        split across the ESO and the controller, and the offline simulator agree to the bit.
+        """
+        return _composed(*self.compile_split(cfg), len(self.state_names))
 
     def initial_state(self, cfg: Config) -> State:
         """``q(0)`` from ``eso.xhat0`` and ``eso.xe0``."""
@@ -250,6 +291,14 @@ class EsoBank:
                 i = symbols.estimated_state(name)
                 q.append(float(xhat0[i - 1]) if i is not None else float(xe0[ch.index - 1]))
         return tuple(q)
+
+
+def _composed(predict: Callable[..., State], correct: Callable[..., State], nq: int) -> Callable[..., State]:
+    def step(x: State, x_next: State, u: State, q: State, c: State) -> State:
+        pb = predict(x, q, c)
+        return correct(x_next, u, pb[:nq], pb[nq:], c)
+
+    return step
 
 
 def build_eso(cfg: Config, plant: PlantModel) -> EsoBank:
@@ -272,12 +321,28 @@ def xe_hat_series(bank: EsoBank, q: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ObserverRuntime:
-    """The observers of a config and their discrete step (what the ESO node runs)."""
+    """The observers of a config and their discrete step (what the ESO node runs).
+
+    ``step`` is ``correct`` after ``predict`` (:meth:`EsoBank.compile_split`); the two
+    halves are here for the nodes that split the step between them.
+    """
 
     bank: EsoBank
     step: Callable[..., State]
     q0: State
     constants: State
+    predict: Callable[..., State]
+    correct: Callable[..., State]
+
+    def prior(self, x: State, q: State) -> tuple[State, State]:
+        """``(p, b)`` of the next step from the measured ``x`` and ``q`` at this sample."""
+        pb = self.predict(x, q, self.constants)
+        n = len(self.q0)
+        return pb[:n], pb[n:]
+
+    def finish(self, p: State, b: State, x_next: State, u: float) -> State:
+        """``q`` at the next sample from the prior ``(p, b)``, its measured ``x_next`` and the applied ``u``."""
+        return self.correct(x_next, (u,), p, b, self.constants)
 
     def restart(self, q: State, x: State) -> State:
         """``q`` with every state estimate ``xh_j`` reset to the measured ``x_j``.
@@ -312,4 +377,6 @@ class ObserverRuntime:
 def build_observer_runtime(cfg: Config, plant: PlantModel) -> ObserverRuntime:
     bank = build_eso(cfg, plant)
     constants = tuple(cfg.plant.constants[c] for c in plant.constant_names)
-    return ObserverRuntime(bank, bank.compile_step(cfg), bank.initial_state(cfg), constants)
+    predict, correct = bank.compile_split(cfg)
+    step = _composed(predict, correct, len(bank.state_names))
+    return ObserverRuntime(bank, step, bank.initial_state(cfg), constants, predict, correct)

@@ -37,6 +37,16 @@ def disturbance(i: int) -> str:
     return f"xe{i}"
 
 
+def eso_prior(k: int) -> str:
+    """``p_k``: row ``k`` (0-based) of the observer's next state known before the input and the sample."""
+    return f"qp{k}"
+
+
+def eso_prior_du(k: int) -> str:
+    """``b_k``: the input's coefficient in row ``k`` (0-based) of the observer's next state."""
+    return f"qb{k}"
+
+
 def estimated_state(name: str) -> int | None:
     """``i`` for ``xh_i``, else None."""
     return int(name[2:]) if name.startswith("xh") and name[2:].isdigit() else None

@@ -37,6 +37,7 @@ from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantS
 
 from ..core.config import Config
 from ..core.decide import Answer, ControllerCore, Kind, margins
+from ..core.eso import build_observer_runtime
 from ..core.gate import InputGate, Verdict, stop_verdict
 from ..core.simulate import build_loop
 from ..core.watchdog import Mode, Watchdog, WatchdogParams
@@ -63,15 +64,26 @@ class ControllerNode(common.StackNode):
         watchdog = Watchdog(WatchdogParams.from_config(cfg)) if self.realtime else None
         self.core = ControllerCore(cfg, loop.plant, loop.observers.bank, loop.law, watchdog)
         self.state: PlantState | None = None
-        #: ``(state_seq, stamp_ns, q)`` of the latest estimate, by topic or handed over
-        self.estimate: tuple[int, int, tuple[float, ...]] | None = None
+        #: ``(state_seq, stamp_ns, q, q_next, q_next_du)`` of the latest estimate, by topic or
+        #: handed over (then without the next step's first half: the ESO hands over every sample)
+        self.estimate: tuple[int, int, tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
+        # sample k answered from the estimate of k-1 finished here (PlantState inputs only: a
+        # JointState does not carry the applied input the second half needs), on until our
+        # own q of some sample differs from the ESO's (their eso.* differ): then told once,
+        # and every sample waits for the ESO's estimate as before
+        self.observers = loop.observers
+        self.model, self.observer_cfg = loop.plant, cfg.eso
+        self.finishing = handoff is None and cfg.interface.state != "joint_state"
+        self.finished_q: tuple[int, tuple[float, ...]] | None = None
+        self.counters = {"finished_here": 0}
         self.last_seq: int | None = None
         self.out_seq = 0
         self.cached: ControlCommand | None = None
         self.state_gate = common.state_gate(cfg)  # with the handoff, the ESO's (Handoff.join)
         # handed over, the estimate is q alone (xe_hat is read out of q, for the message)
-        est_fields = {"q": (len(loop.observers.q0),)} if handoff is not None else \
-            {"q": (len(loop.observers.q0),), "xe_hat": (self.n,)}
+        nq = len(loop.observers.q0)
+        est_fields = {"q": (nq,)} if handoff is not None else \
+            {"q": (nq,), "xe_hat": (self.n,), "q_next": (nq, 0), "q_next_du": (nq, 0)}
         self.est_gate = InputGate("eso/estimate", est_fields, cfg.input_gate.max_abs)
         self.sink = CommandSink(self, cfg)
         self.cmd_pub = self.sink.pub
@@ -129,6 +141,11 @@ class ControllerNode(common.StackNode):
 
     def apply(self, cfg: Config) -> None:
         self.cfg = cfg  # the core swaps the accepted gains in before the next sample
+        if cfg.eso != self.observer_cfg:
+            # a first half the ESO computed before the change does not continue with ours after it
+            self.observers = build_observer_runtime(cfg, self.model)
+            self.observer_cfg = cfg.eso
+            self.estimate = None
 
     def exit_code(self) -> int:
         ignored = any("ignored" in s for s in self.stops)
@@ -150,14 +167,28 @@ class ControllerNode(common.StackNode):
 
     def on_estimate(self, msg: EsoEstimate) -> None:
         q, stamp = tuple(msg.q), common.stamp_ns(msg)
-        verdict = self.est_gate.check(msg.state_seq, stamp, {"q": q, "xe_hat": tuple(msg.xe_hat)})
-        self._take(verdict, (msg.state_seq, stamp, q), self.est_gate, "estimate")
+        q_next, q_next_du = tuple(msg.q_next), tuple(msg.q_next_du)
+        verdict = self.est_gate.check(msg.state_seq, stamp, {"q": q, "xe_hat": tuple(msg.xe_hat), "q_next": q_next,
+                                                             "q_next_du": q_next_du})
+        mine = self.finished_q
+        if mine is not None and mine[0] == msg.state_seq and verdict is Verdict.NEW:
+            self.finished_q = None
+            if mine[1] != q:
+                self.finishing = False
+                text = (f"the estimate of sample {msg.state_seq} finished here differs from the ESO's (max "
+                        f"|dq| = {max(abs(a - b) for a, b in zip(mine[1], q, strict=True)):.3g}): its eso.* or "
+                        "dt_s differ from ours; from now on every sample waits for the ESO's estimate")
+                self.get_logger().error(text)
+                if self.state is not None:
+                    self.publish_diagnostics(self.state, text)
+        self._take(verdict, (msg.state_seq, stamp, q, q_next, q_next_du), self.est_gate, "estimate")
 
     def on_handed(self, st: PlantState, q: tuple[float, ...]) -> None:
         """From the ESO of this process (:mod:`.handoff`): a sample its gate, ours too, passed as new."""
         self.state = st
         stamp = common.stamp_ns(st)
-        self._take(self.est_gate.check(st.seq, stamp, {"q": q}), (st.seq, stamp, q), self.est_gate, "estimate")
+        self._take(self.est_gate.check(st.seq, stamp, {"q": q}), (st.seq, stamp, q, (), ()), self.est_gate,
+                   "estimate")
 
     def on_handed_repeat(self, st: PlantState) -> None:
         """From the ESO of this process: a sample the shared state gate found repeated."""
@@ -194,11 +225,19 @@ class ControllerNode(common.StackNode):
         st, est = self.state, self.estimate
         if st is None or est is None:
             return
+        seq = st.seq
         # a JointState has no sample number: each node counts its own in real time, so the
         # estimate of a sample is the one with its stamp (the ESO copies the state's)
-        if (common.stamp_ns(st) != est[1]) if self.joint_reader is not None else st.seq != est[0]:
+        if self.joint_reader is not None:
+            if common.stamp_ns(st) != est[1]:
+                return
+            q: tuple[float, ...] | None = est[2]
+        elif seq == est[0]:
+            q = est[2]
+        elif seq == est[0] + 1 and self.finishing and est[3]:
+            q = None  # the estimate of the sample before, finished below once the sample is ours to answer
+        else:
             return
-        seq = st.seq
         if self.last_seq is not None and seq <= self.last_seq:
             return
         if self.core.failed is not None or not self.match.check():
@@ -207,8 +246,13 @@ class ControllerNode(common.StackNode):
             self.withhold(st)
             return
         self.last_seq = seq
+        x = tuple(st.x)
+        if q is None:
+            q = self.observers.finish(est[3], est[4], x, st.u_applied)
+            self.finished_q = (seq, q)
+            self.counters["finished_here"] += 1
         now = self.now_s() if self.realtime else None
-        answer = self.core.step(seq, tuple(st.x), est[2], now, common.stamp_ns(st) * 1e-9)
+        answer = self.core.step(seq, x, q, now, common.stamp_ns(st) * 1e-9)
         if answer.note:
             # the fallback latched, gains swapped in, safe mode left: said once, and at once
             (self.get_logger().error if "observer diverging" in answer.note else self.get_logger().warning)(answer.note)
@@ -368,7 +412,8 @@ class ControllerNode(common.StackNode):
                                              or self.est_gate.counters.rejected_total):
             level, text = common.gate_level(self.state_gate, self.est_gate)
         values: dict[str, Any] = {f"margin_x{i + 1}": f"{v:.6g}" for i, v in enumerate(m)}
-        values.update(law=self.law_name, sample=st.seq, withheld_untrusted_source=self.sources.check_.withheld)
+        values.update(law=self.law_name, sample=st.seq, withheld_untrusted_source=self.sources.check_.withheld,
+                      **self.counters, finishing_estimates=self.finishing)
         if wd is not None:
             values.update(watchdog_mode=wd.mode.value, safe_mode_episodes=len(wd.episodes))
         values.update(common.gate_values(state=self.state_gate, estimate=self.est_gate))

@@ -1,7 +1,10 @@
 """ESO node: observer state from the plant's samples, published for the controller.
 
 On sample ``k`` it steps ``q_{k-1} -> q_k`` with ``(x_{k-1}, x_k, u_{k-1})``, exactly the
-call the offline simulator makes, and publishes ``q_k``. The applied input comes with the
+call the offline simulator makes, and publishes ``q_k`` with the first half of the next
+step (``q_next``, ``q_next_du``: :meth:`~sccdc_controller.core.eso.EsoBank.compile_split`),
+from which the controller finishes ``q_{k+1}`` when sample ``k+1`` reaches it, without
+waiting for this node's next estimate. The applied input comes with the
 sample (``PlantState.u_applied``, after the actuator's limits), so the estimate cannot race
 the command topic; the command stream is still watched, and a command the plant did not
 apply is counted (saturation shows there). Every input passes the core's input gate
@@ -52,6 +55,8 @@ class EsoNode(common.StackNode):
         self.out_seq = 0
         self.x_prev: tuple[float, ...] = ()
         self.q = self.rt.q0
+        #: ``(p, b)``: the first half of the step to the next sample (published with the estimate)
+        self.prior: tuple[tuple[float, ...], tuple[float, ...]] | None = None
         self.cached: EsoEstimate | None = None
         self.counters = {"command_mismatch": 0, "observer_restarts": 0}
         self.state_gate = common.state_gate(self.cfg)
@@ -206,6 +211,7 @@ class EsoNode(common.StackNode):
         if self.pending is not None:
             self.cfg, self.pending = self.pending, None
             self.rt = build_observer_runtime(self.cfg, self.model)
+            self.prior = None  # computed with the gains before
         if self.last_seq is None or seq == 0:
             # joining a running real-time plant late: start from the measured state, not x(0)
             self.q = self.rt.q0 if seq == 0 else self.rt.restart(self.rt.q0, x)
@@ -213,15 +219,20 @@ class EsoNode(common.StackNode):
             sent = self.commands.get(seq - 1)
             if sent is not None and sent != msg.u_applied:
                 self.counters["command_mismatch"] += 1
-            self.q, restarted = self.rt.advance(self.q, self.x_prev, x, msg.u_applied, seq - self.last_seq)
-            if restarted:
-                self.counters["observer_restarts"] += 1
-                self.get_logger().warning(f"{seq - self.last_seq} samples missing; observer restarted from the "
-                                          "measured state")
+            if seq == self.last_seq + 1 and self.prior is not None:
+                # the step's first half was done at the last sample (and published with it)
+                self.q = self.rt.finish(*self.prior, x, msg.u_applied)
+            else:
+                self.q, restarted = self.rt.advance(self.q, self.x_prev, x, msg.u_applied, seq - self.last_seq)
+                if restarted:
+                    self.counters["observer_restarts"] += 1
+                    self.get_logger().warning(f"{seq - self.last_seq} samples missing; observer restarted from "
+                                              "the measured state")
         self.x_prev = x
         self.last_seq = seq
         if self.handoff is not None:
             self.handoff.sample(msg, self.q)  # the command first: it is what the plant waits for
+        self.prior = p, b = self.rt.prior(x, self.q)
         out = EsoEstimate()
         out.header.stamp = msg.header.stamp
         out.seq = self.out_seq
@@ -229,6 +240,8 @@ class EsoNode(common.StackNode):
         out.state_seq = seq
         out.q = list(self.q)
         out.xe_hat = xe_hat_vector(self.rt.bank, self.q)
+        out.q_next = list(p)
+        out.q_next_du = list(b)
         self.cached = out
         self.pub.publish(out)
         if seq % self.cfg.diagnostics.every == 0 or self.cmd_sources.reason:
