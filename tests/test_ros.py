@@ -209,6 +209,40 @@ def test_fresh_eso_node_reproduces_recorded_estimates(
     probe.destroy_node()
 
 
+def test_the_eso_reports_a_second_command_publisher_it_counts_in_the_graph_without_taking_commands(
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    from sccdc_controller.nodes.common import make_executor
+    from sccdc_controller.nodes.eso_node import EsoNode
+
+    bag = GOLDEN / "example1_sccdc"
+    config, sets, run = _golden_config(bag, tmp_path)
+    ros_context(config, [*_sets_as_params(sets), f"duration_s:={run['duration_s']!r}"])
+    eso = EsoNode()
+    probe = rclpy.create_node("probe")
+    diags: list[Any] = []
+    got: dict[int, EsoEstimate] = {}
+    probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(m.status), STACK_QOS)
+    probe.create_subscription(EsoEstimate, "eso/estimate", lambda m: got.setdefault(m.state_seq, m), STACK_QOS)
+    state_pub = probe.create_publisher(PlantState, "plant/state", STACK_QOS)
+    cmd_pubs = [probe.create_publisher(ControlCommand, "controller/command", STACK_QOS) for _ in range(2)]
+    ex = make_executor("single")
+    ex.add_node(eso)
+    ex.add_node(probe)
+    _spin_until(ex, lambda: state_pub.get_subscription_count() >= 1 and eso.diag_pub.get_subscription_count() >= 1
+                and eso.count_publishers("controller/command") == len(cmd_pubs))
+    assert not eso.watch_commands  # a PlantState brings its applied input: no command is taken
+    state_pub.publish(_to_rclpy(_recorded(bag, "/plant/state")[0], PlantState))
+    _spin_until(ex, lambda: any(d.name == "sccdc/eso" and d.level == DiagnosticStatus.ERROR
+                                and "controller/command" in d.message for d in diags))
+    _spin_until(ex, lambda: 0 in got)  # the estimate goes on: the command is the plant's input, not the observer's
+    assert eso.exit_code() == 1
+    eso.destroy_node()
+    probe.destroy_node()
+
+
 @pytest.mark.parametrize("bag_name", ["example1_sccdc", "example2_fnrcdc"])
 def test_fresh_controller_node_reproduces_recorded_commands(
     bag_name: str, tmp_path: Path, ros_context: Callable[[Path, list[str]], None]

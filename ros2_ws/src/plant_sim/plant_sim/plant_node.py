@@ -122,8 +122,6 @@ class PlantSimNode(common.StackNode):
         k = p.k
         t = k * self.dt_s
         st = self.stamp_now(t)
-        if not self.realtime:
-            self.clock_pub.publish(Clock(clock=st))
         msg = PlantState()
         # real time: stamped with the wall clock when sampled, as a hardware driver does, so
         # the controller's watchdog can tell a late sample from a fresh one
@@ -137,6 +135,10 @@ class PlantSimNode(common.StackNode):
         self.state_pub.publish(msg)
         if self.joints is not None:
             self.joints.publish(st)
+        if not self.realtime:
+            # after the sample, which the loop waits for: a publish costs each reader a send, and
+            # topics carry no order between them (nothing here runs on sim time)
+            self.clock_pub.publish(Clock(clock=st))
         if k % self.cfg.diagnostics.every == 0:
             self.publish_diagnostics(st)
         return msg

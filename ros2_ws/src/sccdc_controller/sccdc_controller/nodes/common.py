@@ -315,10 +315,25 @@ class MatchGate:
         return self.ready
 
 
+class GraphWatch:
+    """A topic's publishers as the ROS graph counts them: a publisher gate on a topic whose data a node does not take.
+
+    A subscription would cost every message of the topic one more send by its publisher
+    (about a third of a command's publish to three readers on the project's VM).
+    """
+
+    def __init__(self, node: Node, topic: str) -> None:
+        self.node = node
+        self.topic_name = node.resolve_topic_name(topic)
+
+    def get_publisher_count(self) -> int:
+        return self.node.count_publishers(self.topic_name)
+
+
 class SourceGate:
     """The publisher gate of a node's inputs (:class:`~..core.gate.SourceCheck` on subscriptions)."""
 
-    def __init__(self, node: Node, cfg: cfgmod.Config, subs: Mapping[str, Subscription]) -> None:
+    def __init__(self, node: Node, cfg: cfgmod.Config, subs: Mapping[str, Subscription | GraphWatch]) -> None:
         expected = cfg.sources.expected_publishers
         self.node = node
         self.subs = dict(subs)

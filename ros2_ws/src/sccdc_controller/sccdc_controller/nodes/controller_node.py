@@ -119,8 +119,9 @@ class ControllerNode(common.StackNode):
             # event callbacks ("Unable to convert call argument"), so arrival times are checked too
             self.create_timer(watchdog.p.deadline_s / 2, self.on_watch_tick)
         self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
-        self.match = common.MatchGate(self, cfg, [common.Readers(self.cmd_pub,  # the plant, and the ESO's watch
-                                                                 subscribers=2 if handoff is None else 1),
+        # the plant, and the ESO where it takes the commands by topic (a JointState input)
+        cmd_readers = 2 if handoff is None and cfg.interface.state == "joint_state" else 1
+        self.match = common.MatchGate(self, cfg, [common.Readers(self.cmd_pub, subscribers=cmd_readers),
                                                   common.Readers(self.status_pub, subscribers=0),
                                                   common.Readers(self.diag_pub, subscribers=0)])
         self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)

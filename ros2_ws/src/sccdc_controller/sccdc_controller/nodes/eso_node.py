@@ -6,10 +6,12 @@ step (``q_next``, ``q_next_du``: :meth:`~sccdc_controller.core.eso.EsoBank.compi
 from which the controller finishes ``q_{k+1}`` when sample ``k+1`` reaches it, without
 waiting for this node's next estimate. The applied input comes with the
 sample (``PlantState.u_applied``, after the actuator's limits), so the estimate cannot race
-the command topic; the command stream is still watched, and a command the plant did not
-apply is counted (saturation shows there). Every input passes the core's input gate
-first and its publisher gate (a second publisher of ``plant/state`` or
-``controller/command`` is an untrusted source: nothing is estimated from it); a repeated
+the command topic, and the command topic is watched in the ROS graph only (its publishers
+counted at each diagnostics report: a second one is reported); the commands themselves are
+taken where a JointState input needs them for the applied input, or handed over by call,
+and there a command the plant did not apply is counted (saturation shows there). Every
+input passes the core's input gate first and its publisher gate (a second publisher of
+``plant/state`` is an untrusted source: nothing is estimated from it); a repeated
 sample is answered from the cache in lockstep (in real time every reader was matched
 before the first answer, so none needs it again); a sample that skips numbers (real time
 can lose samples, and its inputs keep only the newest, ``realtime.input_depth``;
@@ -58,7 +60,7 @@ class EsoNode(common.StackNode):
         #: ``(p, b)``: the first half of the step to the next sample (published with the estimate)
         self.prior: tuple[tuple[float, ...], tuple[float, ...]] | None = None
         self.cached: EsoEstimate | None = None
-        self.counters = {"command_mismatch": 0, "observer_restarts": 0}
+        self.counters = {"observer_restarts": 0}
         self.state_gate = common.state_gate(self.cfg)
         self.command_source = CommandSource(self.cfg)
         self.cmd_gate = InputGate(self.command_source.topic, {"u": (1,)}, self.cfg.input_gate.max_abs)
@@ -79,7 +81,14 @@ class EsoNode(common.StackNode):
             self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state,
                                                       common.input_qos(self.cfg, watched=False))
         watched: dict[str, Any] = {}
-        if handoff is None:  # else the controller hands us each command it sends (handoff.py)
+        # the commands themselves come by call with the handoff (handoff.py), and by topic for a
+        # JointState input, whose applied input is our last command through the actuator model.
+        # A PlantState brings its applied input: then the command topic is watched in the graph
+        # only, as a subscription would cost each command one more send, on the loop's path
+        self.watch_commands = handoff is not None or self.joint_reader is not None
+        if handoff is None and self.joint_reader is None:
+            watched["command"] = common.GraphWatch(self, self.command_source.topic)
+        elif handoff is None:
             if self.command_source.float64:
                 watched["command"] = self.create_subscription(
                     self.command_source.msg_type, self.command_source.topic, self.on_command, common.STACK_QOS)
@@ -94,9 +103,10 @@ class EsoNode(common.StackNode):
         self.waiting: PlantState | None = None
         self.latest_command: tuple[int, float] | None = None
         self.lockstep = self.cfg.timing.mode == "lockstep"
+        if self.watch_commands:
+            self.counters["command_mismatch"] = 0
         self.sources = common.SourceGate(self, self.cfg, {"state": self.state_sub})
-        # the command is watched, not used (the applied input comes with the state): a second
-        # publisher of it is reported, and the commands it sends are not compared
+        # a second publisher of the command is reported (it is the plant's input, not ours)
         self.cmd_sources = common.SourceGate(self, self.cfg, watched)
         self.trusted_snapshot = self.state_gate.snapshot()
         self.match = common.MatchGate(self, self.cfg, [common.Readers(self.pub, subscribers=int(handoff is None)),
@@ -248,6 +258,8 @@ class EsoNode(common.StackNode):
             self.report(msg.header.stamp, seq)
 
     def report(self, st: Time, seq: int) -> None:
+        if not self.watch_commands:
+            self.cmd_sources.trusted(time.monotonic())  # the graph's count: no command arrives to check it
         level, text = common.gate_level(self.state_gate, self.cmd_gate)
         if self.cmd_sources.reason:
             level, text = DiagnosticStatus.ERROR, self.cmd_sources.reason
