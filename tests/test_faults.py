@@ -262,7 +262,9 @@ def test_watchdog_puts_the_loop_in_safe_mode_under_faults_and_recovers(
     nominal_worst = out.worst(out.t_fault - NOMINAL_S, out.t_fault)
     end = out.t_end if out.t_end is not None else out.t_fault + FAULT_S
     worst = out.worst(out.t_fault, end + AFTER_S)
-    during = [t for t in safe if t >= out.t_fault]
+    # a trip later than half the after-phase is scheduling jitter, not this fault (seen once
+    # under a loaded CI run: none in a 20 % drop, one 1 s after it; max() below then had none)
+    during = [t for t in safe if out.t_fault <= t <= end + 0.5 * AFTER_S]
     common_text = (f"worst |x_i|/k_ci {worst:.3f} (nominal {nominal_worst:.3f}), "
                    f"{nominal_episodes} safe-mode episodes in the {NOMINAL_S:g} s before the fault")
     if not during:

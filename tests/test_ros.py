@@ -1244,6 +1244,87 @@ def test_string_overrides_reach_a_node_as_strings_whatever_they_look_like(ros_co
         node.destroy_node()
 
 
+def test_the_cdr_writer_gives_the_wire_layout_that_rosbags_and_rclpy_decode_back_to_the_message() -> None:
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+    from rosgraph_msgs.msg import Clock
+
+    from sccdc_controller.nodes import cdr
+    from sccdc_msgs.msg import ConstraintStatus
+
+    store = bags.writer_typestore()
+    types = {PlantState: "sccdc_msgs/msg/PlantState", EsoEstimate: "sccdc_msgs/msg/EsoEstimate",
+             ControlCommand: "sccdc_msgs/msg/ControlCommand", ConstraintStatus: "sccdc_msgs/msg/ConstraintStatus",
+             Clock: "rosgraph_msgs/msg/Clock"}
+
+    def same(msg: Any, data: bytes) -> None:
+        assert deserialize_message(data, type(msg)) == msg
+        # rosbags checks the size to the byte: the layout, padding included, is the wire's
+        back = store.deserialize_cdr(data, types[type(msg)])
+        for field in type(msg).get_fields_and_field_types():
+            if field not in ("header", "clock"):
+                assert np.array_equal(np.asarray(getattr(back, field)), np.asarray(getattr(msg, field))), field
+
+    # the wire's own bytes: every loop message of the golden bags, re-encoded, has their length
+    for name in ("example1_sccdc", "example2_fnrcdc"):
+        for topic, msgtype, _ns, data in bags.raw_messages(GOLDEN / name):
+            cls = next((c for c, t in types.items() if t == msgtype), None)
+            if cls is not None:
+                msg = deserialize_message(bytes(data), cls)
+                out = cdr.encode(msg)
+                assert len(out) == len(data), topic
+                same(msg, out)
+
+    floats = st.floats(allow_nan=False, width=64)
+    arrays = st.lists(floats, max_size=5)
+    texts = st.text(st.characters(exclude_categories=("Cs",), exclude_characters="\x00"), max_size=12)
+
+    @settings(max_examples=200, deadline=None)
+    @given(frame=texts, text=texts, failure=texts, seq=st.integers(0, 2**64 - 1), a=arrays, b=arrays, c=arrays,
+           d=arrays, u=floats, flags=st.tuples(st.booleans(), st.booleans()), sec=st.integers(-2**31, 2**31 - 1),
+           nsec=st.integers(0, 999_999_999))
+    def check(frame: str, text: str, failure: str, seq: int, a: list[float], b: list[float], c: list[float],
+              d: list[float], u: float, flags: tuple[bool, bool], sec: int, nsec: int) -> None:
+        for msg in (PlantState(seq=seq, x=a, x_true=b, delta=c, u_applied=u),
+                    ControlCommand(seq=seq, state_seq=seq // 2, u=u),
+                    EsoEstimate(seq=seq, state_seq=seq // 3, q=a, xe_hat=b, q_next=c, q_next_du=d),
+                    ConstraintStatus(seq=seq, state_seq=1, controller=text, u=u, z=a, barrier=b, margin=c, blf=u,
+                                     feasible=flags[0], violation=flags[1], failure=failure)):
+            msg.header.frame_id = frame
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
+            same(msg, cdr.encode(msg))
+        clock = Clock()
+        clock.clock.sec, clock.clock.nanosec = sec, nsec
+        assert deserialize_message(cdr.encode(clock), Clock) == clock
+
+    check()
+
+
+def test_a_tapped_publisher_hands_the_recorder_of_its_process_the_bytes_a_subscriber_receives(
+        ros_context: Callable[[Path, list[str]], None]) -> None:
+    from sccdc_controller.nodes import common
+
+    ros_context(EXAMPLES / "example1.yaml", [])
+    node = rclpy.create_node("tapped")
+    tap = common.Tap(["recorder", "plant"])
+    assert tap.topics == {topics.STATE, topics.CLOCK}  # the plant's: the ESO and controller publish elsewhere
+    by_call: list[tuple[str, bytes]] = []
+    by_dds: list[bytes] = []
+    tap.sink = lambda topic, data: by_call.append((topic, data))
+    pub = common.TappedPublisher(node.create_publisher(PlantState, topics.STATE, STACK_QOS), tap, topics.STATE)
+    node.create_subscription(PlantState, topics.STATE, by_dds.append, STACK_QOS, raw=True)
+    ex = common.make_executor("single")
+    ex.add_node(node)
+    _spin_until(ex, lambda: pub.pub.get_subscription_count() >= 1)
+    assert pub.get_subscription_count() == 2  # the recorder's copy by call stands for its subscription
+    msg = PlantState(seq=7, x=[0.5, -1.0], delta=[0.0, 2.0], u_applied=0.25)
+    pub.publish(msg)
+    _spin_until(ex, lambda: bool(by_dds))
+    assert by_call == [(topics.STATE, by_dds[0])]
+    assert deserialize_message(by_dds[0], PlantState) == msg
+    node.destroy_node()
+
+
 def test_the_recorders_cdr_reader_finds_the_fields_rclpy_serialized() -> None:
     from hypothesis import given, settings
     from hypothesis import strategies as st

@@ -45,7 +45,7 @@ class PlantSimNode(common.StackNode):
 
     ROLE = "plant"
 
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("plant_sim", **kwargs)
         cfg = self.cfg
         files = common.params_files(sys.argv)
@@ -64,8 +64,8 @@ class PlantSimNode(common.StackNode):
         self.last_trusted_u = 0.0
         self.untrusted_commands = 0
         self.stops: list[str] = []
-        self.state_pub = self.create_publisher(PlantState, topics.STATE, common.watched_qos(cfg))
-        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, common.stream_qos(cfg))
+        self.state_pub = self.loop_publisher(PlantState, topics.STATE, common.watched_qos(cfg))
+        self.clock_pub = self.loop_publisher(Clock, topics.CLOCK, common.stream_qos(cfg))
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.stream_qos(cfg))
         supervisor = 1 if cfg.supervisor.enabled and not self.realtime else 0
         # the stack's readers of the state: the ESO and the controller, or the ESO alone where it

@@ -11,6 +11,7 @@ header). Deserializing every message for this was a quarter of a composed cycle.
 from __future__ import annotations
 
 import struct
+from typing import Any
 
 _HEADER = struct.Struct("<iiI")  # sec, nanosec (read as int, it is < 1e9), frame_id length
 _U64X2 = struct.Struct("<QQ")
@@ -127,3 +128,106 @@ def _f64_sequence(data: bytes, at: int) -> tuple[tuple[float, ...], int]:
     if at + 8 * n > len(data):
         raise CdrError(f"a sequence of {n} float64 in a message of {len(data)} bytes")
     return struct.unpack_from(f"<{n}d", data, at), at + 8 * n
+
+
+# ------------------------------------------------------------------------------------
+# writing: the loop's messages as the bytes Fast DDS puts on the wire
+# ------------------------------------------------------------------------------------
+# Classic little-endian CDR as Fast DDS sends it, the layout the readers above take: each
+# primitive aligned to its size relative to the payload (after the 4-byte encapsulation
+# header), a string as a uint32 length with its NUL, a sequence as a uint32 count and, only
+# if it holds any, its elements aligned; the payload padded to a multiple of 4.
+# rclpy.serialization.serialize_message is no substitute: its bytes differ from the wire's
+# (padding after an empty float64 sequence's count, no tail padding) and rosbags refuses
+# them as mis-sized. A message's layout depends only on its sequence and string lengths, so
+# each shape compiles once to one struct.Struct and a message packs in one call.
+_FIELDS: dict[str, tuple[str, ...]] = {
+    # "h": Header, "Q": uint64, "d": float64, "D": float64[], "s": string, "?": bool
+    "PlantState": ("h", "Q", "D", "D", "D", "d"),
+    "ControlCommand": ("h", "Q", "Q", "d"),
+    "EsoEstimate": ("h", "Q", "Q", "D", "D", "D", "D"),
+    "ConstraintStatus": ("h", "Q", "Q", "s", "d", "D", "D", "D", "d", "?", "?", "s"),
+}
+_VALUES: dict[str, Any] = {
+    "PlantState": lambda m: (m.seq, m.x, m.x_true, m.delta, m.u_applied),
+    "ControlCommand": lambda m: (m.seq, m.state_seq, m.u),
+    "EsoEstimate": lambda m: (m.seq, m.state_seq, m.q, m.xe_hat, m.q_next, m.q_next_du),
+    "ConstraintStatus": lambda m: (m.seq, m.state_seq, m.controller.encode("utf-8"), m.u, m.z, m.barrier, m.margin,
+                                   m.blf, m.feasible, m.violation, m.failure.encode("utf-8")),
+}
+_SIZE = {"Q": 8, "d": 8, "?": 1, "I": 4, "i": 4}
+_LAYOUTS: dict[tuple[Any, ...], struct.Struct] = {}
+_CLOCK_OUT = struct.Struct("<4siI")
+_ENCAPSULATION = b"\x00\x01\x00\x00"
+
+
+def _layout(kinds: tuple[str, ...], lengths: tuple[int, ...]) -> struct.Struct:
+    """The struct of one shape: ``lengths`` holds the frame_id's, then each string's and sequence's."""
+    fmt = ["<4s"]
+    at = 0  # offset in the payload
+    sizes = iter(lengths)
+
+    def put(code: str, size: int, count: int = 1) -> None:
+        nonlocal at
+        pad = -at % size
+        if pad:
+            fmt.append(f"{pad}x")
+        fmt.append(f"{count}{code}" if count != 1 else code)
+        at += pad + size * count
+
+    def text() -> None:
+        nonlocal at
+        put("I", 4)
+        n = next(sizes)
+        fmt.append(f"{n}sx")  # the bytes, then the NUL
+        at += n + 1
+
+    for kind in kinds:
+        if kind == "h":
+            put("i", 4)
+            put("I", 4)
+            text()
+        elif kind == "s":
+            text()
+        elif kind == "D":
+            put("I", 4)
+            n = next(sizes)
+            if n:
+                put("d", 8, n)
+        else:
+            put(kind, _SIZE[kind])
+    if at % 4:
+        fmt.append(f"{-at % 4}x")
+    return struct.Struct("".join(fmt))
+
+
+def encode(msg: Any) -> bytes:
+    """The CDR bytes of one of the loop's messages (PlantState, EsoEstimate, ControlCommand,
+    ConstraintStatus, rosgraph_msgs/Clock), as a subscription of it receives them."""
+    name = type(msg).__name__
+    if name == "Clock":
+        return _CLOCK_OUT.pack(_ENCAPSULATION, msg.clock.sec, msg.clock.nanosec)
+    kinds = _FIELDS.get(name)
+    if kinds is None:
+        raise TypeError(f"no CDR writer for {type(msg).__module__}.{name}")
+    header = msg.header
+    frame = header.frame_id.encode("utf-8")
+    values = _VALUES[name](msg)
+    lengths = (len(frame), *(len(v) for k, v in zip(kinds[1:], values, strict=True) if k in "Ds"))
+    key = (name, lengths)
+    layout = _LAYOUTS.get(key)
+    if layout is None:
+        if len(_LAYOUTS) > 256:  # shapes are few (a failure text is one more); never grow without bound
+            _LAYOUTS.clear()
+        layout = _LAYOUTS[key] = _layout(kinds, lengths)
+    flat: list[Any] = [_ENCAPSULATION, header.stamp.sec, header.stamp.nanosec, len(frame) + 1, frame]
+    for kind, v in zip(kinds[1:], values, strict=True):
+        if kind == "D":
+            flat.append(len(v))
+            flat.extend(v)
+        elif kind == "s":
+            flat.append(len(v) + 1)
+            flat.append(v)
+        else:
+            flat.append(v)
+    return layout.pack(*flat)

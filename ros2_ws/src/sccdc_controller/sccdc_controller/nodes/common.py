@@ -23,7 +23,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, NamedTuple, cast
+from typing import Any, NamedTuple, Protocol, cast
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -44,6 +44,7 @@ from ..app import internal_error
 from ..core import config as cfgmod
 from ..core.errors import EXIT_INPUT, EXIT_MARK, EXIT_SIGNAL_BASE, ConfigError, SccdcError
 from ..core.gate import GateCounters, InputGate, SourceCheck
+from . import cdr, topics
 
 #: Every stack topic is reliable and, in lockstep, keeps all samples: a lockstep loop has one
 #: sample in flight per topic, and the recorder must see every one (KEEP_LAST drops to a slow
@@ -271,10 +272,71 @@ def state_fields(msg: Any) -> dict[str, tuple[float, ...]]:
     return {"x": tuple(msg.x), "x_true": tuple(msg.x_true), "delta": tuple(msg.delta), "u": (msg.u_applied,)}
 
 
+class LoopPublisher(Protocol):
+    """What the nodes use of a publisher: a ``Publisher``, or one whose messages the recorder is also handed."""
+
+    @property
+    def topic_name(self) -> str: ...
+
+    def publish(self, msg: Any) -> None: ...
+
+    def get_subscription_count(self) -> int: ...
+
+
+#: the per-cycle topics a :class:`Tap` hands over, by the node that publishes each
+_TAP_PUBLISHERS = ((topics.STATE, "plant"), (topics.CLOCK, "plant"), (topics.ESTIMATE, "eso"),
+                   (topics.COMMAND, "controller"), (topics.STATUS, "controller"))
+
+
+class Tap:
+    """The recorder of this process, handed the bytes of the loop's messages published here.
+
+    In one process with the recorder (``sccdc run --composed``), a subscription of the
+    recorder's to a topic published beside it costs each message a send, a wake of a
+    receive thread and an executor dispatch: five per cycle, on the loop's one thread. The
+    recorder subscribes instead only to the topics published elsewhere (and to
+    diagnostics and stops), and each loop message published here is serialized once
+    (:func:`.cdr.encode`, the wire's bytes), published as those bytes, and handed to the
+    recorder as the same bytes. The bag is the same; the
+    recorder's publisher audit counts those topics in the ROS graph, so a foreign publisher
+    is still reported (its messages are not recorded: they never reach this process's
+    recorder).
+    """
+
+    def __init__(self, nodes: Sequence[str]) -> None:
+        here = set(nodes)
+        self.topics = frozenset(t for t, n in _TAP_PUBLISHERS if n in here) if "recorder" in here else frozenset()
+        self.sink: Callable[[str, bytes], None] | None = None
+
+
+class TappedPublisher:
+    """A publisher of a :class:`Tap`'s topic: one serialization for DDS and the recorder."""
+
+    def __init__(self, pub: Publisher, tap: Tap, topic: str) -> None:
+        self.pub = pub
+        self.tap = tap
+        self.topic = topic
+
+    @property
+    def topic_name(self) -> str:
+        return self.pub.topic_name
+
+    def publish(self, msg: Any) -> None:
+        data = cdr.encode(msg)
+        self.pub.publish(data)
+        sink = self.tap.sink
+        if sink is not None:
+            sink(self.topic, data)
+
+    def get_subscription_count(self) -> int:
+        # the recorder's reader, by call, counts as the match it replaces
+        return self.pub.get_subscription_count() + (self.tap.sink is not None)
+
+
 class Readers(NamedTuple):
     """Who must be matched to a publisher before the loop starts."""
 
-    publisher: Publisher
+    publisher: LoopPublisher
     subscribers: int  # stack nodes that subscribe to it
     recorder: int = 1  # and the recorder's subscription, when one records (lockstep.recorder)
 
@@ -364,12 +426,19 @@ class StackNode(Node):
     context is valid), :meth:`exit_code`, and :attr:`finished` (the process may stop).
     """
 
-    def __init__(self, node_name: str, **kwargs: Any) -> None:
+    def __init__(self, node_name: str, tap: Tap | None = None, **kwargs: Any) -> None:
         super().__init__(node_name, automatically_declare_parameters_from_overrides=True, **kwargs)
+        self.tap = tap
         self.cfg = declare_config(self)
         self._proposed: cfgmod.Config | None = None
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
+
+    def loop_publisher(self, msg_type: Any, topic: str, qos: QoSProfile) -> LoopPublisher:
+        """A publisher of ``topic``, whose messages the recorder of this process is also handed (:class:`Tap`)."""
+        pub = self.create_publisher(msg_type, topic, qos)
+        tap = self.tap
+        return pub if tap is None or topic not in tap.topics else TappedPublisher(pub, tap, topic)
 
     # -- hooks ------------------------------------------------------------------------------
     finished = False

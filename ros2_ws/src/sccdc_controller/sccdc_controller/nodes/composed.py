@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 
 from rclpy.utilities import remove_ros_args
 
-from .common import EXECUTORS, StackNode, precheck, spin_nodes
+from .common import EXECUTORS, StackNode, Tap, precheck, spin_nodes
 from .handoff import Handoff
 
 NODES = ("recorder", "eso", "controller", "plant")
@@ -53,15 +53,14 @@ def main(args: list[str] | None = None) -> int:
         print(f"composed: --nodes {opts.nodes!r}: expected distinct names of {', '.join(NODES)}", file=sys.stderr,
               flush=True)
         return 2
-    classes: dict[str, Callable[[], StackNode]] = {"recorder": RecorderNode, "eso": EsoNode,
-                                                   "controller": ControllerNode, "plant": PlantSimNode}
-    if {"eso", "controller"} <= set(chosen):
-        link = Handoff()  # used where compose.handoff says so (nodes/handoff.py)
-        classes["eso"] = lambda: EsoNode(handoff=link)
-        classes["controller"] = lambda: ControllerNode(handoff=link)
-    makes = [classes[n] for n in NODES if n in chosen]  # the recorder first: it decides the end
+    tap = Tap(chosen)  # the loop's messages published here go to the recorder here by call
+    link = Handoff() if {"eso", "controller"} <= set(chosen) else None  # used where compose.handoff says so
+    classes: dict[str, Callable[[], StackNode]] = {
+        "recorder": lambda: RecorderNode(tap=tap), "eso": lambda: EsoNode(handoff=link, tap=tap),
+        "controller": lambda: ControllerNode(handoff=link, tap=tap), "plant": lambda: PlantSimNode(tap=tap)}
+    makes = [classes[n] for n in NODES if n in chosen]  # the recorder first: it decides the end, and takes the tap
     if opts.supervisor:
-        makes.insert(1 if "recorder" in chosen else 0, SupervisorNode)
+        makes.insert(1 if "recorder" in chosen else 0, lambda: SupervisorNode(tap=tap))
 
     def finished(nodes: Sequence[StackNode]) -> bool:
         # with the recorder here, it decides when the run is over; else a signal does

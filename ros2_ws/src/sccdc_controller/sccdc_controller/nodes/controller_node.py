@@ -49,7 +49,7 @@ from .joints import CommandSink, JointStateReader
 class ControllerNode(common.StackNode):
     """ROS adapter around :class:`~sccdc_controller.core.decide.ControllerCore`."""
 
-    def __init__(self, handoff: Handoff | None = None, **kwargs: object) -> None:
+    def __init__(self, handoff: Handoff | None = None, **kwargs: Any) -> None:
         super().__init__("controller", **kwargs)
         cfg = self.cfg
         self.handoff = handoff = chosen(cfg, "controller", handoff)
@@ -87,7 +87,7 @@ class ControllerNode(common.StackNode):
         self.est_gate = InputGate("eso/estimate", est_fields, cfg.input_gate.max_abs)
         self.sink = CommandSink(self, cfg)
         self.cmd_pub = self.sink.pub
-        self.status_pub = self.create_publisher(ConstraintStatus, topics.STATUS, common.stream_qos(cfg))
+        self.status_pub = self.loop_publisher(ConstraintStatus, topics.STATUS, common.stream_qos(cfg))
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.stream_qos(cfg))
         self.episodes_told = 0
         events: dict[str, Any] = {}

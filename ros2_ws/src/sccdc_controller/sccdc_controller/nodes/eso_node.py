@@ -46,7 +46,7 @@ from .joints import CommandSource, JointStateReader
 class EsoNode(common.StackNode):
     """ROS adapter around :class:`sccdc_controller.core.eso.ObserverRuntime`."""
 
-    def __init__(self, handoff: Handoff | None = None, **kwargs: object) -> None:
+    def __init__(self, handoff: Handoff | None = None, **kwargs: Any) -> None:
         super().__init__("eso", **kwargs)
         self.handoff = handoff = chosen(self.cfg, "ESO", handoff)
         if handoff is not None:
@@ -65,7 +65,7 @@ class EsoNode(common.StackNode):
         self.command_source = CommandSource(self.cfg)
         self.cmd_gate = InputGate(self.command_source.topic, {"u": (1,)}, self.cfg.input_gate.max_abs)
         self.commands: dict[int, float] = {}
-        self.pub = self.create_publisher(EsoEstimate, topics.ESTIMATE, common.watched_qos(self.cfg))
+        self.pub = self.loop_publisher(EsoEstimate, topics.ESTIMATE, common.watched_qos(self.cfg))
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.stream_qos(self.cfg))
         self.joint_reader: JointStateReader | None = None
         if self.cfg.interface.state == "joint_state":

@@ -58,7 +58,7 @@ class CommandSink:
         if self.float64:
             self.pub = node.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, common.stream_qos(cfg))
         else:
-            self.pub = node.create_publisher(ControlCommand, topics.COMMAND, common.stream_qos(cfg))
+            self.pub = node.loop_publisher(ControlCommand, topics.COMMAND, common.stream_qos(cfg))
 
     def publish(self, cmd: ControlCommand) -> None:
         if not self.float64:

@@ -59,7 +59,7 @@ AUDIT_EVERY_S = 0.02
 class RecorderNode(common.StackNode):
     ROLE = "recorder"
 
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("recorder", **kwargs)
         cfg = self.cfg
         path = cfg.bag.path
@@ -94,9 +94,15 @@ class RecorderNode(common.StackNode):
         self.started_wall = time.monotonic()
         self.path.mkdir(parents=True)
         self.subs: dict[str, Any] = {}
+        tapped = self.tap.topics if self.tap is not None else frozenset()
         for topic in self.recorded:
+            if topic in tapped:  # handed over by its publisher in this process (common.Tap)
+                self.subs[topic] = common.GraphWatch(self, topic)
+                continue
             qos = common.STOP_QOS if topic == topics.STOP else common.recorder_qos(cfg)
             self.subs[topic] = self.create_subscription(_CLASSES[topic], topic, self._make_cb(topic), qos, raw=True)
+        if self.tap is not None:
+            self.tap.sink = self.on_message
         self.names = {t: sub.topic_name for t, sub in self.subs.items()}  # resolved: namespace and remaps
         self.qos_cache: dict[str, list[Qos]] = {}
         self.create_timer(1.0, self.refresh_qos)

@@ -13,6 +13,7 @@ published in the period of the breach.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 from std_msgs.msg import String
 
@@ -23,7 +24,7 @@ from . import common, topics
 
 
 class SupervisorNode(common.StackNode):
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("supervisor", **kwargs)
         margin = self.cfg.supervisor.margin
         self.limits = tuple((1.0 - margin) * k for k in self.cfg.plant.k_c)
