@@ -125,9 +125,9 @@ class EsoNode(common.StackNode):
 
     def close(self) -> None:
         """Report the input gate's counters when the node stops."""
+        commands = f", command gate {self.cmd_gate.counters.as_dict()}" if self.watch_commands else ""
         self.get_logger().info(f"observer stopped at sample {self.last_seq}: state gate "
-                               f"{self.state_gate.counters.as_dict()}, command gate "
-                               f"{self.cmd_gate.counters.as_dict()}, {self.counters}")
+                               f"{self.state_gate.counters.as_dict()}{commands}, {self.counters}")
 
     def exit_code(self) -> int:
         return 1 if self.sources.check_.episodes or self.cmd_sources.check_.episodes else 0
@@ -265,7 +265,8 @@ class EsoNode(common.StackNode):
             level, text = DiagnosticStatus.ERROR, self.cmd_sources.reason
         if self.sources.reason:
             level, text = DiagnosticStatus.ERROR, self.sources.reason + "; nothing estimated from it"
-        values = {**common.gate_values(state=self.state_gate, command=self.cmd_gate), **self.counters,
+        gates = {"state": self.state_gate, **({"command": self.cmd_gate} if self.watch_commands else {})}
+        values = {**common.gate_values(**gates), **self.counters,
                   "sample": seq, "withheld_untrusted_source": self.sources.check_.withheld}
         self.diag_pub.publish(common.diagnostic("eso", level, text, values, st))
 
