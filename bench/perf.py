@@ -260,6 +260,7 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
     late: the plant applies it a period late); safe-mode entries from the statuses.
     """
     from sccdc_controller import analysis, runner
+    from sccdc_controller.core.errors import RunError
 
     layout = " | ".join("+".join(g) for g in runner.process_groups(False, compose))
     label = (f"{1 / dt_s:g} Hz, {layout}{', pinned + SCHED_FIFO 50, recorder unpinned' if pinned else ''}"
@@ -270,8 +271,14 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
         bag = Path(tmp) / "bag"
         sets = ["timing.mode=realtime", f"dt_s={dt_s}", "plant.x0=[0.0,1.5708,0.0]", *(PINNED if pinned else []),
                 *extra]
-        runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", cycles * dt_s, dt_s, bag, sets,
-                         composed=False, quiet=True, stall_s=60.0, compose=compose, handoff=handoff)
+        try:
+            runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", cycles * dt_s, dt_s, bag, sets,
+                             composed=False, quiet=True, stall_s=60.0, compose=compose, handoff=handoff)
+        except RunError as exc:  # a row that could not finish is a result too; the other rows still run
+            reason = str(exc).splitlines()[0]
+            print(f"   failed: {reason}", flush=True)
+            return {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, "handoff": handoff,
+                    "failed": reason}
         rt = analysis.realtime_section(bag, dt_s)
         # the statuses behind the safe-mode count are the bag's: say whether it holds them all
         audit = json.loads((bag / "recording.json").read_text())

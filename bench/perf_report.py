@@ -102,6 +102,9 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           "|---|---|---|---|---|---|---|---|---|"]
     for rt in doc["realtime"]:
         label = rt["label"].replace("|", "\\|")  # the layout's separators, inside a table cell
+        if "failed" in rt:
+            L.append(f"| {label} | failed: {rt['failed'][:200]} |" + " |" * 7)
+            continue
         L.append(f"| {label} | {rt['cycles']} | {rt['late']} | {rt['late_per_1e5']:.0f} | "
                  f"{rt['jitter_p50_ms']:.3f} / {rt['jitter_p99_ms']:.3f} | {rt['latency_p50_ms']:.3f} / "
                  f"{rt['latency_p99_ms']:.3f} | {rt['safe_mode_entries']} | {rt['samples_without_status']} | "
@@ -111,13 +114,15 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
     L += ["", "Jitter: the plant's sample stamps against the period; latency: the plant's clock from taking sample "
           "k to receiving its command; late: the command for sample k arrived after sample k+1 was taken; safe-mode "
           "entries are counted on the recorded statuses, so they hold only where the recorder lost nothing.", "",
-          f"- Target: 1 kHz, plant \\| ESO + controller \\| recorder: zero late in 10^5, p99 jitter under 10 % of the "
-          f"period, p99 latency under 0.5 ms — "
-          f"{_verdict(one['late'] == 0 and one['jitter_p99_ms'] < 0.1 * period and one['latency_p99_ms'] < 0.5)} "
-          f"({one['late']} late, jitter p99 {one['jitter_p99_ms']:.3f} ms, latency p99 "
-          f"{one['latency_p99_ms']:.3f} ms).",
-          f"- Target: three processes at 500 Hz, zero late in 10^5 — {_verdict(five['late'] == 0)} "
-          f"({five['late']} late).", ""]
+          (f"- Target: 1 kHz, plant \\| ESO + controller \\| recorder: zero late in 10^5, p99 jitter under 10 % of "
+           f"the period, p99 latency under 0.5 ms — "
+           f"{_verdict(one['late'] == 0 and one['jitter_p99_ms'] < 0.1 * period and one['latency_p99_ms'] < 0.5)} "
+           f"({one['late']} late, jitter p99 {one['jitter_p99_ms']:.3f} ms, latency p99 "
+           f"{one['latency_p99_ms']:.3f} ms)." if "failed" not in one else
+           f"- Target: 1 kHz, plant \\| ESO + controller \\| recorder — {_verdict(False)} (the run failed)."),
+          (f"- Target: three processes at 500 Hz, zero late in 10^5 — {_verdict(five['late'] == 0)} "
+           f"({five['late']} late)." if "failed" not in five else
+           f"- Target: three processes at 500 Hz, zero late in 10^5 — {_verdict(False)} (the run failed)."), ""]
     floor = doc.get("realtime_floor")
     if floor:
         L += ["The machine's floor under these rows: `bench/rt_probe.py`, nothing of the stack running, one "

@@ -93,7 +93,7 @@ class EsoNode(common.StackNode):
                 watched["command"] = self.create_subscription(
                     self.command_source.msg_type, self.command_source.topic, self.on_command, common.STACK_QOS)
             else:
-                # watched, not used: read from the bytes (no message object per cycle)
+                # read from the bytes (no message object per cycle)
                 watched["command"] = self.create_subscription(ControlCommand, topics.COMMAND, self.on_command_bytes,
                                                               common.STACK_QOS, raw=True)
         # joint_state with interface.applied command: the input the plant applied is our own

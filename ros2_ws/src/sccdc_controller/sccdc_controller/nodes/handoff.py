@@ -2,8 +2,9 @@
 
 With both nodes in one process (``--compose eso,controller``, ``--composed``), a topic
 between them costs a serialization, a DDS delivery and an executor dispatch each way,
-per sample, twice over (plant/state to the controller, eso/estimate to it) plus the
-command back to the ESO's watch. The link replaces those three deliveries with calls:
+per sample, twice over (plant/state to the controller, eso/estimate to it), plus the
+command back to the ESO where a JointState input needs it. The link replaces those
+deliveries with calls:
 
 - the ESO hands each sample and its observer state ``q`` to the controller, which answers
   at once, inside the ESO's callback; the estimate message is built and published
