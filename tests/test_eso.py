@@ -10,6 +10,8 @@ from sccdc_controller.core.linalg import expm, foh_discretize, zoh_discretize
 from sccdc_controller.core.model import build_plant
 from sccdc_controller.examples import make_config
 
+from conftest import EXAMPLES
+
 
 def _single_channel(delta: str, omega: float, dt: float) -> tuple[object, object]:
     cfg = make_config({
@@ -123,7 +125,7 @@ def test_split_step_with_a_held_input_equals_the_first_order_hold_formula() -> N
         "sccdc.L": [1.0], "fnrcdc.k": [1.0], "flc.k": [1.0], "rfc.k": [1.0],
     })
     bank = build_eso(cfg, build_plant(cfg))
-    predict, correct = bank.compile_split(cfg)
+    predict, correct, step = bank.compile_split(cfg)
     (a, b_in), = bank.matrices(cfg)
     phi, g0, g1 = foh_discretize(a, b_in, dt)
     rng = np.random.default_rng(7)
@@ -136,3 +138,21 @@ def test_split_step_with_a_held_input_equals_the_first_order_hold_formula() -> N
         np.testing.assert_allclose(pb[2:], (g0 - g1) @ np.array([0.0, 2.0]), rtol=1e-12, atol=1e-15)
         got = correct((x_k1,), (u,), pb[:2], pb[2:], ())
         np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-12)
+        assert step((x_k,), (x_k1,), (u,), q, ()) == got  # the fused step: the same bits
+
+
+def test_the_fused_observer_step_equals_its_two_halves_to_the_bit_on_both_examples() -> None:
+    # the offline simulator runs the fused step, the nodes the halves: they must agree exactly
+    from sccdc_controller.core import config as cfgmod
+    from sccdc_controller.core.eso import build_observer_runtime
+
+    rng = np.random.default_rng(11)
+    for example in ("example1.yaml", "example2.yaml"):
+        cfg = cfgmod.load(EXAMPLES / example)
+        rt = build_observer_runtime(cfg, build_plant(cfg))
+        n, nq = cfg.n, len(rt.q0)
+        for _ in range(300):
+            x, x_next = (tuple(float(v) for v in rng.normal(scale=3.0, size=n)) for _ in range(2))
+            q = tuple(float(v) for v in rng.normal(scale=3.0, size=nq))
+            u = float(rng.normal(scale=50.0))
+            assert rt.step(x, x_next, (u,), q, rt.constants) == rt.finish(*rt.prior(x, q), x_next, u)

@@ -216,8 +216,8 @@ class EsoBank:
                 )
         return bad
 
-    def compile_split(self, cfg: Config) -> tuple[Callable[..., State], Callable[..., State]]:
-        """``(predict, correct)``: the step of :meth:`compile_step` in the two halves its inputs arrive in.
+    def compile_split(self, cfg: Config) -> tuple[Callable[..., State], Callable[..., State], Callable[..., State]]:
+        """``(predict, correct, step)``: the step of :meth:`compile_step` in the two halves its inputs arrive in.
 
         ``predict(x_k, q_k, c) -> (p..., b...)`` is everything of ``q_{k+1}`` known at sample
         ``k`` but the input; ``correct(x_k1, (u_k,), p, b, c) -> q_{k+1}`` adds the input and the
@@ -231,7 +231,10 @@ class EsoBank:
         own derivative. The split lets the ESO publish ``(p, b)`` with its estimate of sample
         ``k`` and the controller finish ``q_{k+1}`` itself the moment ``x_{k+1}`` arrives, one
         hop fewer per cycle; both halves are these compiled functions on the same values, so
-        the controller's ``q_{k+1}`` is the ESO's to the bit.
+        the controller's ``q_{k+1}`` is the ESO's to the bit. ``step`` is the two in one
+        function for the offline simulator (the correction's graph with ``p`` and ``b``
+        substituted by their own nodes: the same operations on the same values, so the same
+        bits, tested; half the cost of the two calls).
         """
         p = self.plant
         g = p.graph
@@ -265,22 +268,27 @@ class EsoBank:
                 post.append(g.sum(terms))
                 row_k += 1
         if not post:
-            return (lambda x, q, c: ()), (lambda x_next, u, p_, b_, c: ())
+            return (lambda x, q, c: ()), (lambda x_next, u, p_, b_, c: ()), (lambda x, x_next, u, q, c: ())
         nq = row_k
         predict = compile_function(g, prior + slope, (p.state_vars, self.state_names, p.constant_vars),
                                    name="eso_predict")
         correct = compile_function(
             g, post, (new_vars, (symbols.INPUT,), tuple(symbols.eso_prior(r) for r in range(nq)),
                       tuple(symbols.eso_prior_du(r) for r in range(nq)), p.constant_vars), name="eso_correct")
-        return predict, correct
+        halves = {**{symbols.eso_prior(r): prior[r] for r in range(nq)},
+                  **{symbols.eso_prior_du(r): slope[r] for r in range(nq)}}
+        step = compile_function(g, [g.substitute(node, halves) for node in post],
+                                (p.state_vars, new_vars, (symbols.INPUT,), self.state_names, p.constant_vars),
+                                name="eso_step")
+        return predict, correct, step
 
     def compile_step(self, cfg: Config) -> Callable[..., State]:
         """``step(x_k, x_k1, u_k, q_k, c) -> q_{k+1}``, exact for FOH measurements (module doc).
 
-        The two halves of :meth:`compile_split` in a row, so an observer stepped here, one
-        split across the ESO and the controller, and the offline simulator agree to the bit.
+        The two halves of :meth:`compile_split` in one function, so an observer stepped here,
+        one split across the ESO and the controller, and the offline simulator agree to the bit.
         """
-        return _composed(*self.compile_split(cfg), len(self.state_names))
+        return self.compile_split(cfg)[2]
 
     def initial_state(self, cfg: Config) -> State:
         """``q(0)`` from ``eso.xhat0`` and ``eso.xe0``."""
@@ -291,14 +299,6 @@ class EsoBank:
                 i = symbols.estimated_state(name)
                 q.append(float(xhat0[i - 1]) if i is not None else float(xe0[ch.index - 1]))
         return tuple(q)
-
-
-def _composed(predict: Callable[..., State], correct: Callable[..., State], nq: int) -> Callable[..., State]:
-    def step(x: State, x_next: State, u: State, q: State, c: State) -> State:
-        pb = predict(x, q, c)
-        return correct(x_next, u, pb[:nq], pb[nq:], c)
-
-    return step
 
 
 def build_eso(cfg: Config, plant: PlantModel) -> EsoBank:
@@ -323,8 +323,8 @@ def xe_hat_series(bank: EsoBank, q: np.ndarray) -> np.ndarray:
 class ObserverRuntime:
     """The observers of a config and their discrete step (what the ESO node runs).
 
-    ``step`` is ``correct`` after ``predict`` (:meth:`EsoBank.compile_split`); the two
-    halves are here for the nodes that split the step between them.
+    ``step`` is ``correct`` after ``predict`` in one function (:meth:`EsoBank.compile_split`);
+    the two halves are here for the nodes that split the step between them.
     """
 
     bank: EsoBank
@@ -377,6 +377,5 @@ class ObserverRuntime:
 def build_observer_runtime(cfg: Config, plant: PlantModel) -> ObserverRuntime:
     bank = build_eso(cfg, plant)
     constants = tuple(cfg.plant.constants[c] for c in plant.constant_names)
-    predict, correct = bank.compile_split(cfg)
-    step = _composed(predict, correct, len(bank.state_names))
+    predict, correct, step = bank.compile_split(cfg)
     return ObserverRuntime(bank, step, bank.initial_state(cfg), constants, predict, correct)
