@@ -69,8 +69,8 @@ class ControllerNode(common.StackNode):
         self.estimate: tuple[int, int, tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
         # sample k answered from the estimate of k-1 finished here (PlantState inputs only: a
         # JointState does not carry the applied input the second half needs), on until our
-        # own q of some sample differs from the ESO's (their eso.* differ): then told once,
-        # and every sample waits for the ESO's estimate as before
+        # own q of some sample differs from the ESO's (their eso.* differ, or a wrong ESO):
+        # then told once, and every sample waits for the ESO's estimate as before
         self.observers = loop.observers
         self.model, self.observer_cfg = loop.plant, cfg.eso
         self.finishing = handoff is None and cfg.interface.state != "joint_state"
@@ -177,8 +177,9 @@ class ControllerNode(common.StackNode):
             if mine[1] != q:
                 self.finishing = False
                 text = (f"the estimate of sample {msg.state_seq} finished here differs from the ESO's (max "
-                        f"|dq| = {max(abs(a - b) for a, b in zip(mine[1], q, strict=True)):.3g}): its eso.* or "
-                        "dt_s differ from ours; from now on every sample waits for the ESO's estimate")
+                        f"|dq| = {max(abs(a - b) for a, b in zip(mine[1], q, strict=True)):.3g}): the two nodes' "
+                        "eso.* or dt_s differ, or the ESO's estimate is wrong; from now on every sample waits for "
+                        "the ESO's estimate")
                 self.get_logger().error(text)
                 if self.state is not None:
                     self.publish_diagnostics(self.state, text)
