@@ -282,7 +282,7 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
         rt = analysis.realtime_section(bag, dt_s)
         # the statuses behind the safe-mode count are the bag's: say whether it holds them all
         audit = json.loads((bag / "recording.json").read_text())
-        lost = sum(int(e.get("missing") or 0) for e in audit["topics"].values())
+        lost = sum(int(e.get("missing") or 0) + int(e.get("tail_lost") or 0) for e in audit["topics"].values())
     row = {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, "handoff": handoff, **rt,
            "messages_lost": lost,
            "late_per_1e5": (rt["late"] or 0) / max(1, rt["cycles"] or 1) * 1e5}

@@ -1244,6 +1244,38 @@ def test_string_overrides_reach_a_node_as_strings_whatever_they_look_like(ros_co
         node.destroy_node()
 
 
+def test_a_real_time_recording_that_lost_the_runs_last_samples_ends_when_the_loop_goes_quiet_and_counts_them(
+        tmp_path: Path, ros_context: Callable[[Path, list[str]], None]) -> None:
+    from sccdc_controller.nodes.common import make_executor
+    from sccdc_controller.nodes.recorder_node import QUIET_S, RecorderNode
+
+    bag = tmp_path / "bag"
+    ros_context(EXAMPLES / "example2.yaml", ["timing.mode:=realtime", "dt_s:=0.001", "duration_s:=0.05",
+                                             f"bag.path:={bag}", "bag.expect_samples:=51"])
+    rec = RecorderNode()
+    probe = rclpy.create_node("probe")
+    pub = probe.create_publisher(PlantState, "plant/state", STACK_QOS)
+    ex = make_executor("single")
+    ex.add_node(rec)
+    ex.add_node(probe)
+    _spin_until(ex, lambda: pub.get_subscription_count() >= 1)
+    start = time.monotonic()
+    for k in range(30):  # samples 30-50 never reach the recorder
+        msg = PlantState(seq=k, x=[0.0, 1.5708, 0.0], u_applied=0.0)
+        msg.header.stamp = probe.get_clock().now().to_msg()
+        pub.publish(msg)
+        ex.spin_once(timeout_sec=0.001)
+    _spin_until(ex, lambda: rec.finished, timeout_s=10 + QUIET_S)
+    assert time.monotonic() - start >= QUIET_S  # not before the loop was quiet
+    assert rec.tail_lost == 21 and rec.counts[topics.STATE] == 30
+    assert rec.exit_code() == 1
+    rec.close()
+    audit = json.loads((bag / "recording.json").read_text())
+    assert audit["topics"]["/plant/state"]["tail_lost"] == 21 and not audit["recorded_equals_published"]
+    rec.destroy_node()
+    probe.destroy_node()
+
+
 def test_the_cdr_writer_gives_the_wire_layout_that_rosbags_and_rclpy_decode_back_to_the_message() -> None:
     from hypothesis import given, settings
     from hypothesis import strategies as st

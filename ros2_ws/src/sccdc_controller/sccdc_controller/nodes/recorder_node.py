@@ -54,6 +54,8 @@ _CLASSES: dict[str, Any] = {
 
 #: how often each topic's publishers are counted (wall seconds)
 AUDIT_EVERY_S = 0.02
+#: real time: silence after the run's expected end that ends a recording whose last samples were lost
+QUIET_S = 2.0
 
 
 class RecorderNode(common.StackNode):
@@ -86,6 +88,8 @@ class RecorderNode(common.StackNode):
         self.next_audit: dict[str, float] = {}
         self.finished = False
         self.completed = False
+        #: real time: samples at the run's end that never reached the recorder (it ended on the loop's silence)
+        self.tail_lost = 0
         self.draining = False
         self.last_t_s = 0.0
         self.wall_first: float | None = None
@@ -106,6 +110,9 @@ class RecorderNode(common.StackNode):
         self.names = {t: sub.topic_name for t, sub in self.subs.items()}  # resolved: namespace and remaps
         self.qos_cache: dict[str, list[Qos]] = {}
         self.create_timer(1.0, self.refresh_qos)
+        if self.realtime and self.expect:
+            # best effort can lose the run's last samples, and with them the end it waits for
+            self.create_timer(0.5, self.on_quiet_check)
         recording = bagwriter.Recording(
             self.path, cfg.bag.storage, self.split_ns,
             [bagwriter.TopicSpec(self.names[t], bags.TYPE_OF_TOPIC["/" + t]) for t in self.recorded],
@@ -238,6 +245,26 @@ class RecorderNode(common.StackNode):
         (self.get_logger().warning if verdict == "honoured" else self.get_logger().error)(
             f"stop on {self.names[topics.STOP]} ({verdict}): {str(msg.data)[:300]}")
 
+    def on_quiet_check(self) -> None:
+        """Real time: end the recording when the loop has gone quiet after the run's expected end.
+
+        A recorder starved of CPU (the loop's threads at SCHED_FIFO on every CPU) lost the
+        last samples of a 1 kHz run on 2026-12-18; it then waited for them until the
+        runner's stall detector gave up. The lost tail is counted as missing.
+        """
+        if self.finished or self.draining or self.wall_first is None:
+            return
+        now = time.monotonic()
+        if now - self.wall_last < QUIET_S or now < self.wall_first + self.expect * self.cfg.dt_s + QUIET_S:
+            return
+        last = self.answered[topics.STATE]
+        self.tail_lost = max(0, self.expect - 1 - last)
+        self.get_logger().error(
+            f"the loop went quiet after sample {last} of {self.expect - 1} ({QUIET_S:g} s without a sample, past the "
+            f"run's expected end): the last {self.tail_lost} samples never reached the recorder (best effort, "
+            "realtime.recorder_depth); the bag ends there")
+        self.finished = True
+
     def _complete(self) -> bool:
         if any(s["verdict"] == "honoured" for s in self.stops) or self.diverged is not None:
             return True  # the drain that follows records the answers still in flight
@@ -265,6 +292,9 @@ class RecorderNode(common.StackNode):
             if a is not None:
                 entry.update(published=a.published, missing=a.missing, duplicates=a.duplicates)
                 ok = ok and a.missing == 0
+            if topic == topics.STATE and self.tail_lost:
+                entry["tail_lost"] = self.tail_lost
+                ok = False
             doc_topics["/" + topic] = entry
         splits = self.recording.splits
         backlog = getattr(self.recording, "max_backlog", 0)
