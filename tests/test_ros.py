@@ -281,6 +281,24 @@ def test_the_controller_answers_a_sample_before_its_estimate_with_the_esos_q_to_
     h.close()
 
 
+def test_an_estimate_with_half_of_the_next_step_is_not_finished_and_the_sample_waits_for_the_eso(
+    tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
+) -> None:
+    # the gate lets q_next and q_next_du each be empty or whole; one alone must not be finished
+    h, _config, _sets, states, estimates = _golden_controller(tmp_path, ros_context)
+    recorded = {m.state_seq: m.u for m in _recorded(GOLDEN / "example1_sccdc", "/controller/command")}
+    half = _to_rclpy(estimates[0], EsoEstimate)
+    half.q_next_du = []
+    h.step(_to_rclpy(states[0], PlantState), half)
+    h.state_pub.publish(_to_rclpy(states[1], PlantState))
+    _spin_until(h.ex, lambda: h.node.state_gate.last_seq == 1)
+    assert 1 not in h.commands and h.node.counters["finished_here"] == 0
+    h.est_pub.publish(_to_rclpy(estimates[1], EsoEstimate))
+    _spin_until(h.ex, lambda: 1 in h.commands)
+    assert h.commands[1] == recorded[1]
+    h.close()
+
+
 def test_an_estimate_finished_here_unlike_the_esos_is_reported_and_every_later_sample_waits_for_the_eso(
     tmp_path: Path, ros_context: Callable[[Path, list[str]], None]
 ) -> None:

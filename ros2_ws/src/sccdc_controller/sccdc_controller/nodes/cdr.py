@@ -155,7 +155,7 @@ _VALUES: dict[str, Any] = {
     "ConstraintStatus": lambda m: (m.seq, m.state_seq, m.controller.encode("utf-8"), m.u, m.z, m.barrier, m.margin,
                                    m.blf, m.feasible, m.violation, m.failure.encode("utf-8")),
 }
-_SIZE = {"Q": 8, "d": 8, "?": 1, "I": 4, "i": 4}
+_SIZE = {"Q": 8, "d": 8, "?": 1}
 _LAYOUTS: dict[tuple[Any, ...], struct.Struct] = {}
 _CLOCK_OUT = struct.Struct("<4siI")
 _ENCAPSULATION = b"\x00\x01\x00\x00"

@@ -236,8 +236,10 @@ class ControllerNode(common.StackNode):
             q: tuple[float, ...] | None = est[2]
         elif seq == est[0]:
             q = est[2]
-        elif seq == est[0] + 1 and self.finishing and est[3]:
-            q = None  # the estimate of the sample before, finished below once the sample is ours to answer
+        elif seq == est[0] + 1 and self.finishing and est[3] and est[4]:
+            # the estimate of the sample before, finished below once the sample is ours to answer; the
+            # gate lets each half be empty or whole, and an estimate with one of them alone is not finished
+            q = None
         else:
             return
         if self.last_seq is not None and seq <= self.last_seq:
