@@ -248,7 +248,11 @@ def ros_lockstep(cycles: int, repeats: int) -> dict[str, Any]:
 #: (label, processes, --compose, pinning and SCHED_FIFO) of the real-time cases
 #: the recorder unpinned: it is the largest CPU user, and on the plant's CPU it starved behind the
 #: plant's SCHED_FIFO threads (more than half its messages lost in 10^5 cycles, 2026-12-18)
-PINNED = ["realtime.cpu_plant=0", "realtime.cpu_control=1", "realtime.fifo_priority=50"]
+#: every CPU polling when idle (PM QoS 0): a halted vCPU of this VM ran its next 100 us of work 10-20x
+#: slower (a publish after a 2 ms sleep took 110 us, 10 us with the request held; 2026-12-18)
+PINNED = ["realtime.cpu_plant=0", "realtime.cpu_control=1", "realtime.fifo_priority=50",
+          "realtime.cpu_dma_latency_us=0"]
+NO_PM_QOS = ("realtime.cpu_dma_latency_us=-1",)
 
 
 def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, handoff: bool = True,
@@ -263,9 +267,12 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
     from sccdc_controller.core.errors import RunError
 
     layout = " | ".join("+".join(g) for g in runner.process_groups(False, compose))
-    label = (f"{1 / dt_s:g} Hz, {layout}{', pinned + SCHED_FIFO 50, recorder unpinned' if pinned else ''}"
+    polling = pinned and NO_PM_QOS[0] not in extra
+    label = (f"{1 / dt_s:g} Hz, {layout}{', pinned + SCHED_FIFO 50' if pinned else ''}"
+             f"{' + CPUs polling (PM QoS 0)' if polling else ''}{', recorder unpinned' if pinned else ''}"
              f"{', estimate by topic' if not handoff and 'eso+controller' in layout else ''}"
-             f"{''.join(', ' + e.replace('=', ' ') for e in extra)}")
+             f"{''.join(', ' + e.replace('=', ' ') for e in extra if e not in NO_PM_QOS)}"
+             f"{', CPUs halting when idle (no PM QoS request)' if NO_PM_QOS[0] in extra else ''}")
     print(f"5. real time: {label}, {cycles} cycles", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
@@ -293,19 +300,25 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
 
 
 def realtime_floor(cycles: int) -> list[dict[str, Any]]:
-    """The machine's floor under the real-time cases: ``bench/rt_probe.py``, one probe per CPU, 1 kHz."""
-    print(f"5. the machine's real-time floor: a SCHED_FIFO 50 probe on each CPU, 1 kHz, {cycles} periods",
-          flush=True)
-    proc = subprocess.run([sys.executable, str(ROOT / "bench" / "rt_probe.py"), "--cycles", str(cycles)],
-                          check=False, capture_output=True, text=True)
-    if proc.returncode != 0:  # no SCHED_FIFO here, say: the report then has no floor table
-        print(f"   not measured: {proc.stderr.strip()}", flush=True)
-        return []
-    rows: list[dict[str, Any]] = json.loads(proc.stdout)
-    for r in rows:
-        print(f"   CPU {r['cpu']}: woke > 0.5 ms late {r['late_over_0.5ms']} times, > 1 ms {r['late_over_1ms']}, "
-              f"> 2 ms {r['late_over_2ms']}; "
-              f"p99 {r['p99_us']:.0f} us, max {r['max_us'] / 1e3:.1f} ms", flush=True)
+    """The machine's floor under the real-time cases: ``bench/rt_probe.py``, one probe per CPU, 1 kHz.
+
+    Twice: the CPUs halting when idle (the machine's default), then polling (PM QoS 0, as
+    the pinned real-time rows run).
+    """
+    rows: list[dict[str, Any]] = []
+    for latency_us in (-1, 0):
+        print(f"5. the machine's real-time floor: a SCHED_FIFO 50 probe on each CPU, 1 kHz, {cycles} periods, "
+              f"{'CPUs halting when idle' if latency_us < 0 else 'CPUs polling (PM QoS 0)'}", flush=True)
+        proc = subprocess.run([sys.executable, str(ROOT / "bench" / "rt_probe.py"), "--cycles", str(cycles),
+                               "--cpu-dma-latency-us", str(latency_us)], check=False, capture_output=True, text=True)
+        if proc.returncode != 0:  # no SCHED_FIFO or no PM QoS here, say: the report then lacks those rows
+            print(f"   not measured: {proc.stderr.strip()}", flush=True)
+            continue
+        for r in json.loads(proc.stdout):
+            print(f"   CPU {r['cpu']}: woke > 0.5 ms late {r['late_over_0.5ms']} times, > 1 ms "
+                  f"{r['late_over_1ms']}, > 2 ms {r['late_over_2ms']}; "
+                  f"p99 {r['p99_us']:.0f} us, max {r['max_us'] / 1e3:.1f} ms", flush=True)
+            rows.append(r)
     return rows
 
 
@@ -396,6 +409,8 @@ def main() -> int:
             realtime(5000 if args.quick else 100_000, 2e-3, (), True),
             # the in-process handoff's share, side by side: the control process with the estimate by topic
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True, handoff=False),
+            # the idle CPUs' share, side by side: the first row with the CPUs halting when idle
+            realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True, extra=NO_PM_QOS),
             # the publishers' history as deep as it was until 2026-12-18 (1000; the default is 100)
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True,
                      extra=("realtime.queue_depth=1000",)),

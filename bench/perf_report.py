@@ -98,6 +98,11 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           f"({ev['stack_3proc_over_ring']:.2f}x).",
           f"- Target: composed at least 0.5x the 1-process ring — "
           f"{_verdict(ev['composed_over_ring_1proc'] >= 0.5)} ({ev['composed_over_ring_1proc']:.2f}x).", ""]
+    poll = ros.get("events, CPUs polling")
+    if poll:
+        L += [f"With every CPU polling when idle (PM QoS 0, held by the bench for ring and stack alike): 3 processes "
+              f"{poll['stack_3proc_over_ring']:.2f}x the ring ({poll['stack_3proc']:.0f} vs {poll['ring_3proc']:.0f}), "
+              f"composed {poll['composed_over_ring_1proc']:.2f}x the 1-process ring.", ""]
     L += ["## 5. Real time (Example 2; the run's own `realtime` metrics)", "",
           "| rate, processes | cycles | late | late per 10^5 | jitter p50 / p99 ms | latency p50 / p99 ms | "
           "safe-mode entries | samples without status | messages the recorder lost |",
@@ -131,10 +136,11 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
               "process per CPU pinned at SCHED_FIFO 50, sleeping to each 1 ms boundary (as cyclictest does). "
               "A wake-up more than half a period late is a stall no stack on this machine could have answered "
               "in time.", "",
-              "| CPU | periods | woke > 0.1 ms late | > 0.5 ms | > 1 ms | > 2 ms | p99 us | max ms |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| idle CPUs | CPU | periods | woke > 0.1 ms late | > 0.5 ms | > 1 ms | > 2 ms | p99 us | max ms |",
+              "|---|---|---|---|---|---|---|---|---|"]
         for r in floor:
-            L.append(f"| {r['cpu']} | {r['cycles']} | {r['late_over_0.1ms']} | {r['late_over_0.5ms']} | "
+            idle = "poll (PM QoS 0)" if r.get("cpu_dma_latency_us", -1) == 0 else "halt"
+            L.append(f"| {idle} | {r['cpu']} | {r['cycles']} | {r['late_over_0.1ms']} | {r['late_over_0.5ms']} | "
                      f"{r['late_over_1ms']} | {r.get('late_over_2ms', '—')} | {r['p99_us']:.0f} | "
                      f"{r['max_us'] / 1e3:.1f} |")
         L.append("")

@@ -3,7 +3,9 @@
 Run: ``bin/sccdc-bench-ros``. For each executor, in one run: the raw three-hop ring
 (``bench/ring.py``) in three processes and in one, and the stack (``sccdc run`` on
 Example 1: 3 node processes + recorder, ``--compose eso,controller``, and ``--composed``, the last two with the
-estimate handed over by call and by topic, ``--handoff``). The stack's rate is its
+estimate handed over by call and by topic, ``--handoff``); then EventsExecutor again with
+every CPU polling when idle (the PM QoS request of ``realtime.cpu_dma_latency_us = 0``,
+held by the bench for ring and stack alike; skipped where not permitted). The stack's rate is its
 recorder's first-to-last-sample wall time (start-up excluded). Prints a table and writes
 ``docs/bench-ros.json``. Medians of ``--repeats`` runs.
 """
@@ -20,6 +22,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from sccdc_controller.core.errors import ConfigError
+from sccdc_controller.pmqos import hold_cpu_latency, release_cpu_latency
 
 ROOT = Path(__file__).resolve().parents[1]
 RING = ROOT / "bench" / "ring.py"
@@ -85,7 +90,15 @@ def main() -> int:
                               "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} CPUs",
                               "cycles": args.cycles, "results": {}}
     results: dict[str, dict[str, float]] = {}
-    for executor in ("events", "single"):
+    # the third pass: EventsExecutor again, every CPU polling when idle for the whole pass, ring and stack
+    # alike (the PM QoS request realtime.cpu_dma_latency_us = 0 makes; here the bench holds it)
+    for executor, polling in (("events", False), ("single", False), ("events", True)):
+        if polling:
+            try:
+                hold_cpu_latency(0, "the polling pass (PM QoS)")
+            except ConfigError as exc:
+                print(f"no polling pass: {exc}", flush=True)
+                break
         row = {}
         cases = (("ring_3proc", ring, (3, args.cycles, executor)),
                  ("stack_3proc", stack, ("", duration, executor)),
@@ -98,14 +111,15 @@ def main() -> int:
             runs = [fn(*fargs) for _ in range(args.repeats)]  # type: ignore[operator]
             row[label] = statistics.median(runs)
             row[label + "_spread"] = max(runs) - min(runs)
-            print(f"{executor:>6} {label:<26} {row[label]:9.0f} cycles/s  (runs: "
+            print(f"{executor + ('+poll' if polling else ''):>11} {label:<26} {row[label]:9.0f} cycles/s  (runs: "
                   + ", ".join(f"{r:.0f}" for r in runs) + ")", flush=True)
         row["stack_3proc_over_ring"] = row["stack_3proc"] / row["ring_3proc"]
         row["composed_over_3proc"] = row["stack_composed"] / row["stack_3proc"]
         row["composed_over_ring_1proc"] = row["stack_composed"] / row["ring_1proc"]
         row["eso_controller_call_over_topic"] = row["stack_eso_controller"] / row["stack_eso_controller_topic"]
         row["composed_call_over_topic"] = row["stack_composed"] / row["stack_composed_topic"]
-        results[executor] = row
+        results[executor + (", CPUs polling" if polling else "")] = row
+    release_cpu_latency()
     doc["results"] = results
     print(json.dumps(results, indent=2))
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)

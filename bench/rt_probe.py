@@ -8,7 +8,9 @@ stack's late commands on this machine.
 
 Run: ``python bench/rt_probe.py --cycles 100000`` (``bin/sccdc-perf`` runs it beside the
 real-time cases). Prints one JSON document: per CPU, wake-ups late by more than 0.1, 0.5, 1
-and 2 ms, the p99 and the largest lateness.
+and 2 ms, the p99 and the largest lateness. ``--cpu-dma-latency-us 0`` holds the kernel's
+PM QoS request while the probes run (idle CPUs poll instead of halting), as
+``realtime.cpu_dma_latency_us`` does for the stack.
 """
 
 from __future__ import annotations
@@ -20,6 +22,9 @@ import subprocess
 import sys
 import time
 from typing import Any
+
+from sccdc_controller.core.errors import ConfigError
+from sccdc_controller.pmqos import hold_cpu_latency
 
 
 def probe(cpu: int, priority: int, cycles: int, dt_s: float) -> dict[str, Any]:
@@ -66,6 +71,8 @@ def main() -> int:
     ap.add_argument("--priority", type=_bounded(int, 0, 99), default=50,
                     help="SCHED_FIFO priority (0: the normal scheduler)")
     ap.add_argument("--cpus", default="0,1", help="one probe per CPU, all at once (comma-separated)")
+    ap.add_argument("--cpu-dma-latency-us", type=_bounded(int, -1, 1_000_000), default=-1,
+                    help="a PM QoS request held while the probes run (0: idle CPUs poll; -1: none)")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # a single probe, as a child
     args = ap.parse_args()
     allowed = sorted(os.sched_getaffinity(0))
@@ -83,10 +90,15 @@ def main() -> int:
             print(f"rt_probe: --cpus {args.cpus!r}: expected distinct CPUs of this process, of {allowed}",
                   file=sys.stderr)
             return 2
+        if args.cpu_dma_latency_us >= 0:
+            hold_cpu_latency(args.cpu_dma_latency_us, "--cpu-dma-latency-us")
         children = [subprocess.Popen([sys.executable, __file__, "--one", c, "--cycles", str(args.cycles),
                                       "--dt-s", str(args.dt_s), "--priority", str(args.priority)],
                                      stdout=subprocess.PIPE, text=True) for c in cpus]
         outs = [child.communicate()[0] for child in children]
+    except ConfigError as exc:
+        print(f"rt_probe: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         return 128 + 2
     except OSError as exc:  # a probe that could not be started
@@ -95,7 +107,7 @@ def main() -> int:
     failed = [child.returncode for child in children if child.returncode != 0]
     if failed:
         return failed[0]  # the child said why
-    print(json.dumps([json.loads(out) for out in outs]))
+    print(json.dumps([{**json.loads(out), "cpu_dma_latency_us": args.cpu_dma_latency_us} for out in outs]))
     return 0
 
 

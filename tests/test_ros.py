@@ -1505,6 +1505,46 @@ def test_scheduling_pins_every_thread_of_a_process_to_its_role_cpu_and_refuses_a
     assert os.sched_getaffinity(0) == before
 
 
+def test_a_cpu_latency_request_holds_the_kernels_pm_qos_target_until_released_and_is_refused_by_name(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    import os
+    import struct
+    from types import SimpleNamespace
+
+    from sccdc_controller import pmqos
+    from sccdc_controller.core.errors import ConfigError
+    from sccdc_controller.nodes import common
+
+    def node(role: str, value: int) -> Any:
+        return SimpleNamespace(ROLE=role, cfg=cfgmod.load(EXAMPLES / "example1.yaml",
+                                                          [f"realtime.cpu_dma_latency_us={value}"]),
+                               get_logger=lambda: SimpleNamespace(info=lambda _: None))
+
+    # reading the device gives the kernel's aggregate of every open request (pm_qos_interface)
+    def target_us() -> int:
+        with open(pmqos.PM_QOS_DEVICE, "rb") as f:
+            return int(struct.unpack("=i", f.read(4))[0])
+
+    if os.access(pmqos.PM_QOS_DEVICE, os.W_OK):
+        before = target_us()
+        try:
+            assert "held at 0 us" in common.apply_scheduling([node("control", 0)])
+            assert target_us() == 0
+        finally:
+            pmqos.release_cpu_latency()
+        assert target_us() == before
+        assert common.apply_scheduling([node("recorder", 0)]) == ""  # the recorder holds none
+    missing = tmp_path / "absent"
+    monkeypatch.setattr(pmqos, "PM_QOS_DEVICE", str(missing))
+    with pytest.raises(ConfigError, match=r"realtime\.cpu_dma_latency_us = 5: .*absent does not exist"):
+        common.apply_scheduling([node("plant", 5)])
+    missing.write_bytes(b"")
+    missing.chmod(0o444)
+    if not os.access(missing, os.W_OK):  # root writes any file: the refusal is seen only as a user
+        with pytest.raises(ConfigError, match=r"realtime\.cpu_dma_latency_us = 5: writing .* is not permitted"):
+            common.apply_scheduling([node("plant", 5)])
+
+
 def test_sched_fifo_puts_the_loop_thread_one_level_above_the_other_threads_of_its_process() -> None:
     import os
     import threading

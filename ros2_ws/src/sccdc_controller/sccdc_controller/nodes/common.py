@@ -44,6 +44,7 @@ from ..app import internal_error
 from ..core import config as cfgmod
 from ..core.errors import EXIT_INPUT, EXIT_MARK, EXIT_SIGNAL_BASE, ConfigError, SccdcError
 from ..core.gate import GateCounters, InputGate, SourceCheck
+from ..pmqos import hold_cpu_latency
 from . import cdr, topics
 
 #: Every stack topic is reliable and, in lockstep, keeps all samples: a lockstep loop has one
@@ -646,8 +647,9 @@ def apply_scheduling(nodes: Sequence[StackNode]) -> str:
     runs at P and the other threads at P - 1: they deliver the samples the loop waits
     for, and one level below it they never preempt the loop's thread (at P as well, one
     10^5-cycle run hung). The figures, against the calling thread alone, are in the README's
-    performance section (``bin/sccdc-perf``). Raises ConfigError (exit 2) naming the
-    parameter where the OS refuses.
+    performance section (``bin/sccdc-perf``). The plant's and the control process also
+    hold ``realtime.cpu_dma_latency_us`` (:func:`..pmqos.hold_cpu_latency`). Raises ConfigError
+    (exit 2) naming the parameter where the OS refuses.
     """
     if not nodes:
         return ""
@@ -657,7 +659,8 @@ def apply_scheduling(nodes: Sequence[StackNode]) -> str:
     cpu = {"control": cfg.params["realtime.cpu_control"], "plant": cfg.params["realtime.cpu_plant"],
            "recorder": cfg.params["realtime.cpu_recorder"]}[role]
     prio = cfg.params["realtime.fifo_priority"] if role != "recorder" else 0
-    if cpu < 0 and not prio:
+    latency_us = cfg.params["realtime.cpu_dma_latency_us"] if role != "recorder" else -1
+    if cpu < 0 and not prio and latency_us < 0:
         return ""
     others = _other_threads()
     done = []
@@ -683,6 +686,9 @@ def apply_scheduling(nodes: Sequence[StackNode]) -> str:
                               "normal scheduler") from None
         done.append(f"SCHED_FIFO priority {prio}" + (f", its {len(others)} other threads at {prio - 1}"
                                                      if prio > 1 and others else ""))
+    if latency_us >= 0:
+        hold_cpu_latency(latency_us, "realtime.cpu_dma_latency_us")
+        done.append(f"CPU wake-up latency held at {latency_us} us (PM QoS)")
     if done:
         nodes[0].get_logger().info(f"{role} process: " + ", ".join(done))
     return ", ".join(done)
