@@ -20,9 +20,11 @@ export MPLBACKEND="${MPLBACKEND:-Agg}"
 # or rclpy.py in the folder a command is started from must not run (python -P, for every
 # process these scripts start, the nodes included)
 export PYTHONSAFEPATH=1
-# Fast DDS over UDP loopback only (config/dds/fastdds_udp_only.xml): a process killed with
-# SIGKILL leaves its shared-memory ports in /dev/shm, and later participants of the same
-# domain were seen to hang at creation on them (nodes that never logged a line).
-# FASTDDS_BUILTIN_TRANSPORTS=UDPv4 did not stop the shared-memory ports here; the profile does.
+# Fast DDS profile (config/dds/fastdds_udp_only.xml: UDPv4, no shared memory). It holds where the
+# discovery range is SUBNET or SYSTEM_DEFAULT (the two-hosts test). Under LOCALHOST, the default
+# here, rmw_fastrtps (Jazzy) replaces the profile's transports with shared memory + UDPv4 (its
+# participant.cpp), so the stack on one host runs over shared memory: a node's participant makes
+# fastrtps_port* files in /dev/shm (checked 2026-12-18), and the three-process loop ran 1.3x faster
+# that way than over UDP only (bench/transport_ab.py: 1.15-1.3x, 2026-12-18).
 export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_sccdc_root/config/dds/fastdds_udp_only.xml}"
 unset _sccdc_u

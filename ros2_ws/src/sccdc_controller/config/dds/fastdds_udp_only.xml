@@ -1,8 +1,9 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- Fast DDS profile of the sccdc stack: UDPv4 only, no shared-memory transport.
-     A process killed with SIGKILL leaves its shared-memory ports in /dev/shm, and later
-     participants of the same domain were seen to hang at creation on them. bin/env.sh
-     points FASTRTPS_DEFAULT_PROFILES_FILE here unless one is set. -->
+<!-- Fast DDS profile of the sccdc stack: UDPv4 only, no shared-memory transport. bin/env.sh
+     points FASTRTPS_DEFAULT_PROFILES_FILE here unless one is set. It holds where
+     ROS_AUTOMATIC_DISCOVERY_RANGE is SUBNET or SYSTEM_DEFAULT (two hosts). Under LOCALHOST,
+     bin/env.sh's default, rmw_fastrtps (Jazzy) replaces these transports with shared memory +
+     UDPv4, whatever a profile says: on one host the stack runs over shared memory. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>

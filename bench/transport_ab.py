@@ -1,0 +1,44 @@
+"""Shared memory against UDP only: the three-process loop and ring, interleaved (not a test).
+
+Run: ``python bench/transport_ab.py [--pairs 3]`` (after ``. bin/env.sh``). Under
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (``bin/env.sh``'s default) rmw_fastrtps gives
+every participant shared memory + UDPv4 whatever the Fast DDS profile says; under
+``SUBNET`` the profile ``config/dds/fastdds_udp_only.xml`` holds (UDPv4 only). Each pair
+runs the raw three-process ring and the three-process stack once each way, back to back, so
+the VM's drift hits both alike. Prints one JSON document: every run and the medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import ros_bench
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--pairs", type=int, choices=range(1, 21), default=3, metavar="1..20")
+    args = ap.parse_args()
+    runs: dict[str, list[float]] = {}
+    for _ in range(args.pairs):
+        for label, discovery in (("shared memory + UDP (LOCALHOST)", "LOCALHOST"), ("UDP only (SUBNET)", "SUBNET")):
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery
+            ring = ros_bench.ring(3, 3000, "events")
+            stack = ros_bench.stack("", 0.3, "events")
+            runs.setdefault(f"ring, {label}", []).append(ring)
+            runs.setdefault(f"stack, {label}", []).append(stack)
+            print(f"{label:<34} ring {ring:6.0f}  stack {stack:6.0f} cycles/s", flush=True)
+    print(json.dumps({"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "runs": runs,
+                      "medians": {k: statistics.median(v) for k, v in runs.items()}}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
