@@ -38,7 +38,7 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
-from rclpy.utilities import ok, try_shutdown
+from rclpy.utilities import get_default_context, try_shutdown
 
 from ..app import internal_error
 from ..core import config as cfgmod
@@ -587,7 +587,10 @@ def spin_nodes(
         # spin_once in a loop: EventsExecutor.spin() fired no timer and ignored SIGINT and
         # SIGTERM here (rclpy 7.1.6); spin_once does both
         executor_errors = 0
-        while ok() and not stop and not done(nodes):
+        # the context once: rclpy's ok() looks the default context up at every call, which was
+        # 3 % of a lockstep recorder's samples (py-spy, 2026-12-18)
+        context = get_default_context()
+        while context.ok() and not stop and not done(nodes):
             try:
                 executor.spin_once(timeout_sec=0.1)
             except RuntimeError as exc:
