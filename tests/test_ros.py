@@ -1545,6 +1545,26 @@ def test_a_cpu_latency_request_holds_the_kernels_pm_qos_target_until_released_an
             common.apply_scheduling([node("plant", 5)])
 
 
+def test_sccdc_run_exits_2_in_the_nodes_words_when_the_os_refuses_a_cpu_latency_request(tmp_path: Path) -> None:
+    # a mount namespace of the test's own with the device read-only: only a node can find the
+    # refusal out, and the run must end as invalid input, not as a failed run
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare(1) for a private mount namespace")
+    blocker = tmp_path / "ro"
+    blocker.write_bytes(b"")
+    cli = " ".join([sys.executable, "-m", "sccdc_controller.cli", "run", str(EXAMPLES / "example1.yaml"), "--set",
+                    "realtime.cpu_dma_latency_us=0", "--duration", "0.05", "--out", str(tmp_path / "out"), "--quiet"])
+    proc = subprocess.run(["unshare", "-m", "sh", "-c",
+                           f"mount --bind {blocker} /dev/cpu_dma_latency && "
+                           f"mount -o remount,bind,ro /dev/cpu_dma_latency && exec {cli}"],
+                          capture_output=True, text=True, timeout=120, check=False)
+    text = proc.stdout + proc.stderr
+    if "mount" in text and proc.returncode not in (0, 1, 2, 3):
+        pytest.skip(f"no private mount here: {text[-300:]}")
+    assert proc.returncode == 2, text[-3000:]
+    assert "refused its configuration (exit 2): realtime.cpu_dma_latency_us = 0: /dev/cpu_dma_latency" in text
+
+
 def test_sched_fifo_puts_the_loop_thread_one_level_above_the_other_threads_of_its_process() -> None:
     import os
     import threading

@@ -37,6 +37,8 @@ def hold_cpu_latency(limit_us: int, what: str) -> None:
         raise ConfigError(f"{head}: writing {PM_QOS_DEVICE} is not permitted for this user (it needs root, or a "
                           "udev rule giving a group write access); set -1 to leave the CPUs' idle states alone"
                           ) from None
+    except OSError as exc:  # a read-only mount, a device that refuses to open
+        raise ConfigError(f"{head}: {PM_QOS_DEVICE} cannot be opened for writing ({exc.strerror}); set -1") from None
     try:
         os.write(fd, struct.pack("=i", limit_us))
     except OSError as exc:

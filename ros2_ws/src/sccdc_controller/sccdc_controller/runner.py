@@ -28,7 +28,15 @@ from typing import IO, Any
 
 from . import bags
 from .core import config as cfgmod
-from .core.errors import EXIT_BAD_RESULT, EXIT_MARK, EXIT_SIGNAL_BASE, InputError, RunError, RunInterruptedError
+from .core.errors import (
+    EXIT_BAD_RESULT,
+    EXIT_INPUT,
+    EXIT_MARK,
+    EXIT_SIGNAL_BASE,
+    InputError,
+    RunError,
+    RunInterruptedError,
+)
 from .launching import as_ros_text, stack_overrides
 
 EXECUTABLES = {
@@ -252,6 +260,16 @@ def _wait_for(main: Proc, stack: ProcessGroup, start: float, duration_s: float, 
         time.sleep(0.1)
         for p in stack.procs:
             if p is not main and p.popen.poll() is not None:
+                if p.popen.returncode == EXIT_INPUT:
+                    # a node that refused its configuration (an OS refusing a realtime.* request,
+                    # which only the node can find out): invalid input, exit 2, in the node's words
+                    for th in p.threads:
+                        th.join(timeout=1.0)  # its last lines read
+                    with stack.lock:
+                        said = [line for line in stack.log
+                                if line.startswith(f"[{p.name}] ") and "config error" in line]
+                    raise InputError(f"{p.name} refused its configuration (exit {EXIT_INPUT})"
+                                     + (f": {said[-1].split('config error: ', 1)[1]}" if said else ""))
                 raise RunError(f"{p.name} exited with code {p.popen.returncode} before the run ended")
         if time.monotonic() - stack.progress_wall > stall_s:
             raise RunError(f"no progress for {stall_s:g} s at t = {stack.progress_t:g} s; "
