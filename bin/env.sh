@@ -24,7 +24,7 @@ export PYTHONSAFEPATH=1
 # discovery range is SUBNET or SYSTEM_DEFAULT (the two-hosts test). Under LOCALHOST, the default
 # here, rmw_fastrtps (Jazzy) replaces the profile's transports with shared memory + UDPv4 (its
 # participant.cpp), so the stack on one host runs over shared memory: a node's participant makes
-# fastrtps_port* files in /dev/shm (checked 2026-12-18), and the three-process loop ran 1.3x faster
-# that way than over UDP only (bench/transport_ab.py: 1.15-1.3x, 2026-12-18).
+# fastrtps_port* files in /dev/shm (checked 2026-12-18), and the three-process loop ran 1.17x faster
+# that way than over UDP only (bench/transport_ab.py, 2026-12-18; README, The ROS 2 stack).
 export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_sccdc_root/config/dds/fastdds_udp_only.xml}"
 unset _sccdc_u
