@@ -2,9 +2,9 @@
 
 While a process holds ``/dev/cpu_dma_latency`` open with a value written to it, no CPU of
 the machine enters an idle state that takes longer than that to leave; 0 keeps an idle CPU
-polling instead of halting. On a VM a halted vCPU gives its core back to the host, and the
-next work it runs after waking finds caches and predictors cold (docs/performance.md
-measures it). No ROS here: the nodes and the bench's probe share it.
+polling instead of halting. On the project's VM the first work after a halt ran 10-20x
+slower than back to back (``bench/wake_probe.py``; a halted vCPU hands its core to the host,
+and cold caches are the likely cause). No ROS here: the nodes and the bench's probes share it.
 """
 
 from __future__ import annotations

@@ -236,8 +236,8 @@ SCHEMA: tuple[Param, ...] = (
     Param(name="realtime.cpu_dma_latency_us", kind="integer", lo=-1, hi=1_000_000, default=-1, read_only=True,
           description="a PM QoS request the plant's and the control process hold while they run, as cyclictest "
                       "does (/dev/cpu_dma_latency): no CPU enters an idle state whose exit takes longer than this; "
-                      "0 keeps an idle CPU polling instead of halting (a halted vCPU of this VM ran its next 100 us "
-                      "of work 10-20x slower, docs/performance.md); system-wide while held, it costs power; needs "
+                      "0 keeps an idle CPU polling instead of halting (on the project's VM the first work after a halt "
+                      "ran 10-20x slower: README, Performance); system-wide while held, it costs power; needs "
                       "write access to the device (root), refused with exit 2 where not permitted (-1: untouched)"),
     Param(name="realtime.queue_depth", kind="integer", lo=1, hi=100_000, default=100, read_only=True,
           description="in real time, the samples each stack publisher keeps for a reader that lags (KEEP_LAST): "
