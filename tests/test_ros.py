@@ -1061,6 +1061,12 @@ def test_forged_commands_are_never_applied_and_the_run_exits_non_zero_saying_why
 def test_a_stop_from_no_supervisor_is_not_honoured_but_reported_and_the_run_exits_non_zero(
         tmp_path: Path, figure: Any) -> None:
     def stop(intruder: _Intruder) -> None:
+        # the plant's, the controller's and the recorder's subscriptions matched first: once, in a
+        # loaded CI run (2026-12-18), the stop published at sample 1000 reached none of them before
+        # the run's end, 2.5 s later, and the run exited 0
+        end = time.monotonic() + 30
+        while intruder.stop_pub.get_subscription_count() < 3 and time.monotonic() < end:
+            intruder.spin(0.01)
         intruder.stop_pub.publish(intruder.String(data="halt by an intruder"))
 
     code, out, bag = _run_with(tmp_path, ["--duration", "1.0", "--composed"], stop)
