@@ -1556,12 +1556,14 @@ def test_sccdc_run_exits_2_in_the_nodes_words_when_the_os_refuses_a_cpu_latency_
     # refusal out, and the run must end as invalid input, not as a failed run
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare(1) for a private mount namespace")
+    import shlex
+
     blocker = tmp_path / "ro"
     blocker.write_bytes(b"")
-    cli = " ".join([sys.executable, "-m", "sccdc_controller.cli", "run", str(EXAMPLES / "example1.yaml"), "--set",
+    cli = shlex.join([sys.executable, "-m", "sccdc_controller.cli", "run", str(EXAMPLES / "example1.yaml"), "--set",
                     "realtime.cpu_dma_latency_us=0", "--duration", "0.05", "--out", str(tmp_path / "out"), "--quiet"])
     proc = subprocess.run(["unshare", "-m", "sh", "-c",
-                           f"mount --bind {blocker} /dev/cpu_dma_latency && "
+                           f"mount --bind {shlex.quote(str(blocker))} /dev/cpu_dma_latency && "
                            f"mount -o remount,bind,ro /dev/cpu_dma_latency && exec {cli}"],
                           capture_output=True, text=True, timeout=120, check=False)
     text = proc.stdout + proc.stderr
