@@ -51,8 +51,8 @@ def probe(cpu: int, priority: int, cycles: int, dt_s: float) -> dict[str, Any]:
             "p99_us": late_us[int(0.99 * (len(late_us) - 1))], "max_us": late_us[-1]}
 
 
-def _bounded(kind: type, lo: float, hi: float) -> Any:
-    """An argparse type: ``kind`` within [lo, hi], else an error naming the range (exit 2)."""
+def bounded(kind: type, lo: float, hi: float) -> Any:
+    """An argparse type: ``kind`` within [lo, hi], else an error naming the range (exit 2); shared by bench scripts."""
     def parse(text: str) -> Any:
         try:
             value = kind(text)
@@ -66,12 +66,12 @@ def _bounded(kind: type, lo: float, hi: float) -> Any:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cycles", type=_bounded(int, 1, 10**9), default=100_000)
-    ap.add_argument("--dt-s", type=_bounded(float, 1e-5, 10.0), default=1e-3)
-    ap.add_argument("--priority", type=_bounded(int, 0, 99), default=50,
+    ap.add_argument("--cycles", type=bounded(int, 1, 10**9), default=100_000)
+    ap.add_argument("--dt-s", type=bounded(float, 1e-5, 10.0), default=1e-3)
+    ap.add_argument("--priority", type=bounded(int, 0, 99), default=50,
                     help="SCHED_FIFO priority (0: the normal scheduler)")
     ap.add_argument("--cpus", default="0,1", help="one probe per CPU, all at once (comma-separated)")
-    ap.add_argument("--cpu-dma-latency-us", type=_bounded(int, -1, 1_000_000), default=-1,
+    ap.add_argument("--cpu-dma-latency-us", type=bounded(int, -1, 1_000_000), default=-1,
                     help="a PM QoS request held while the probes run (0: idle CPUs poll; -1: none)")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # a single probe, as a child
     args = ap.parse_args()

@@ -1,6 +1,6 @@
 """Where the 1 kHz real-time path spends its time: a traced copy of the stack (not a test).
 
-Run: ``python bench/trace_rt.py [--cycles 5000]`` (after ``. bin/env.sh``; about 3 minutes).
+Run: ``python bench/trace_rt.py [--cycles 5000]`` (after ``. bin/env.sh``; about 2 minutes).
 It clones this repository's HEAD into a temporary folder, adds time stamps
 (``time.time_ns()``, one clock for every process) at the stages of a sample in the plant,
 the ESO, the controller and the recorder, bootstraps the clone, runs the perf suite's 1 kHz
@@ -19,6 +19,9 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from rt_probe import bounded
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = "ros2_ws/src"
@@ -93,7 +96,7 @@ def stages(trace_dir: Path) -> dict[str, dict[str, float]]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cycles", type=int, choices=range(1000, 100_001), default=5000, metavar="1000..100000")
+    ap.add_argument("--cycles", type=bounded(int, 1000, 100_000), default=5000)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         clone, trace_dir = Path(tmp) / "repo", Path(tmp) / "trace"

@@ -20,11 +20,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import ros_bench
+from rt_probe import bounded
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--pairs", type=int, choices=range(1, 21), default=3, metavar="1..20")
+    ap.add_argument("--pairs", type=bounded(int, 1, 20), default=3)
     args = ap.parse_args()
     runs: dict[str, list[float]] = {}
     for _ in range(args.pairs):

@@ -268,7 +268,7 @@ def test_the_controller_answers_a_sample_before_its_estimate_with_the_esos_q_to_
     # step itself (EsoEstimate.q_next), and must land on the q the ESO published for the
     # sample, and on the command that was recorded
     h, _config, _sets, states, estimates = _golden_controller(tmp_path, ros_context)
-    recorded = {m.state_seq: m.u for m in _recorded(GOLDEN / "example1_sccdc", "/controller/command")}
+    recorded = _golden_commands()
     h.step(_to_rclpy(states[0], PlantState), _to_rclpy(estimates[0], EsoEstimate))
     for s in states[1:40]:
         h.state_pub.publish(_to_rclpy(s, PlantState))
@@ -286,7 +286,7 @@ def test_an_estimate_with_half_of_the_next_step_is_not_finished_and_the_sample_w
 ) -> None:
     # the gate lets q_next and q_next_du each be empty or whole; one alone must not be finished
     h, _config, _sets, states, estimates = _golden_controller(tmp_path, ros_context)
-    recorded = {m.state_seq: m.u for m in _recorded(GOLDEN / "example1_sccdc", "/controller/command")}
+    recorded = _golden_commands()
     half = _to_rclpy(estimates[0], EsoEstimate)
     half.q_next_du = []
     h.step(_to_rclpy(states[0], PlantState), half)
@@ -307,7 +307,7 @@ def test_an_estimate_finished_here_unlike_the_esos_is_reported_and_every_later_s
     h, _config, _sets, states, estimates = _golden_controller(tmp_path, ros_context)
     diags: list[Any] = []
     h.probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(m.status), STACK_QOS)
-    recorded = {m.state_seq: m.u for m in _recorded(GOLDEN / "example1_sccdc", "/controller/command")}
+    recorded = _golden_commands()
     h.feed(states[:9], estimates)
     off = _to_rclpy(estimates[9], EsoEstimate)
     off.q_next = [v + 1e-3 for v in off.q_next]  # as an ESO with other gains would continue
@@ -403,6 +403,11 @@ class _ControllerHarness:
     def close(self) -> None:
         self.node.destroy_node()
         self.probe.destroy_node()
+
+
+def _golden_commands() -> dict[int, float]:
+    """The Example 1 golden bag's commands, by the sample each answers."""
+    return {m.state_seq: m.u for m in _recorded(GOLDEN / "example1_sccdc", "/controller/command")}
 
 
 def _golden_controller(
