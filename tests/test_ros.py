@@ -1066,20 +1066,24 @@ def test_forged_commands_are_never_applied_and_the_run_exits_non_zero_saying_why
 def test_a_stop_from_no_supervisor_is_not_honoured_but_reported_and_the_run_exits_non_zero(
         tmp_path: Path, figure: Any) -> None:
     def stop(intruder: _Intruder) -> None:
-        # the plant's, the controller's and the recorder's subscriptions matched first: once, in a
-        # loaded CI run (2026-12-18), the stop published at sample 1000 reached none of them before
-        # the run's end, 2.5 s later, and the run exited 0
+        # the plant's, the controller's and the recorder's subscriptions matched first
         end = time.monotonic() + 30
         while intruder.stop_pub.get_subscription_count() < 3 and time.monotonic() < end:
             intruder.spin(0.01)
         intruder.stop_pub.publish(intruder.String(data="halt by an intruder"))
 
-    code, out, bag = _run_with(tmp_path, ["--duration", "1.0", "--composed"], stop)
+    # 3 s of sim time (about 9 s of wall): twice in fresh-clone CI runs (2026-12-18) a stop
+    # published 2.5 s before the end of a 1 s run reached no subscriber. A reader that matches
+    # the writer after the sample went out gets it on the writer's next heartbeat, which Fast
+    # DDS sends every 3 s by default; the run must outlast one
+    duration_s = 3.0
+    code, out, bag = _run_with(tmp_path, ["--duration", str(duration_s), "--composed"], stop)
     assert code == 1, out[-3000:]
     assert "halt by an intruder" in out and "ignored: no supervisor is configured" in out, out[-3000:]
     rec = json.loads((bag / "recording.json").read_text())
     assert rec["stops"] and rec["stops"][0]["verdict"].startswith("ignored") and rec["stopped"] is None
-    assert rec["topics"]["/plant/state"]["recorded"] == 10001  # the run was not cut short
+    # the run was not cut short: every sample of Example 1 (dt_s 1e-4) up to duration_s
+    assert rec["topics"]["/plant/state"]["recorded"] == round(duration_s / 1e-4) + 1
     figure("stop_foreign", 1, "a stop from no supervisor: reported at ERROR, not honoured, the run complete, exit 1")
 
 
