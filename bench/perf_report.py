@@ -95,7 +95,10 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
     L += ["", f"The loop runs EventsExecutor; SingleThreadedExecutor is what a typical rclpy node gets "
           f"(loop 3 proc: {ros['single']['stack_3proc']:.0f} vs {ev['stack_3proc']:.0f} cycles/s).", "",
           f"- Target: 3 processes at least 0.8x the raw ring — {_verdict(ev['stack_3proc_over_ring'] >= 0.8)} "
-          f"({ev['stack_3proc_over_ring']:.2f}x).",
+          f"({ev['stack_3proc_over_ring']:.2f}x)." + (
+              f" With the recorder woken by each message (`bag.take_period_s = 0`, as it was until 2026-12-18) "
+              f"instead of taking what arrived every 10 ms: {ev['stack_3proc_take_each']:.0f} cycles/s, "
+              f"{ev['stack_3proc_take_each'] / ev['ring_3proc']:.2f}x." if "stack_3proc_take_each" in ev else ""),
           f"- Target: composed at least 0.5x the 1-process ring — "
           f"{_verdict(ev['composed_over_ring_1proc'] >= 0.5)} ({ev['composed_over_ring_1proc']:.2f}x).", ""]
     poll = ros.get("events, CPUs polling")

@@ -22,6 +22,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from sccdc_controller.core.errors import ConfigError
 from sccdc_controller.pmqos import hold_cpu_latency, release_cpu_latency
@@ -55,11 +56,11 @@ def ring(processes: int, cycles: int, executor: str) -> float:
     return float(out.split("RING ")[1])
 
 
-def stack(layout: str, duration_s: float, executor: str, handoff: str = "call") -> float:
+def stack(layout: str, duration_s: float, executor: str, handoff: str = "call", sets: tuple[str, ...] = ()) -> float:
     """``layout``: "" (a process per node), "composed", or nodes to compose ("eso,controller").
 
     ``handoff``: ``sccdc run --handoff`` (the estimate by call, or by topic, where the ESO and
-    the controller share a process).
+    the controller share a process); ``sets``: ``--set`` overrides.
     """
     env = dict(os.environ, SCCDC_EXECUTOR=executor, ROS_DOMAIN_ID=_domain())
     env.pop("SCCDC_DOMAIN_PER_RUN", None)
@@ -67,6 +68,8 @@ def stack(layout: str, duration_s: float, executor: str, handoff: str = "call") 
         bag = Path(tmp) / "bag"
         cmd = [sys.executable, "-m", "sccdc_controller.cli", "run", str(ROOT / "config" / "example1.yaml"),
                "--duration", str(duration_s), "--bag", str(bag), "--out", tmp, "--quiet", "--handoff", handoff]
+        for override in sets:
+            cmd += ["--set", override]
         if layout == "composed":
             cmd.append("--composed")
         elif layout:
@@ -76,7 +79,7 @@ def stack(layout: str, duration_s: float, executor: str, handoff: str = "call") 
             raise RuntimeError(f"sccdc run failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
         audit = json.loads((bag / "recording.json").read_text())
         samples = audit["topics"]["/plant/state"]["recorded"]
-        return (samples - 1) / audit["loop_wall_s"]
+        return float((samples - 1) / audit["loop_wall_s"])
 
 
 def main() -> int:
@@ -100,15 +103,21 @@ def main() -> int:
                 print(f"no polling pass: {exc}", flush=True)
                 break
         row = {}
-        cases = (("ring_3proc", ring, (3, args.cycles, executor)),
-                 ("stack_3proc", stack, ("", duration, executor)),
-                 ("stack_eso_controller", stack, ("eso,controller", duration, executor)),
-                 ("stack_eso_controller_topic", stack, ("eso,controller", duration, executor, "topic")),
-                 ("ring_1proc", ring, (1, args.cycles, executor)),
-                 ("stack_composed", stack, ("composed", duration, executor)),
-                 ("stack_composed_topic", stack, ("composed", duration, executor, "topic")))
+        cases: list[tuple[str, Any, tuple[Any, ...]]] = [
+            ("ring_3proc", ring, (3, args.cycles, executor)),
+            ("stack_3proc", stack, ("", duration, executor)),
+            ("stack_eso_controller", stack, ("eso,controller", duration, executor)),
+            ("stack_eso_controller_topic", stack, ("eso,controller", duration, executor, "topic")),
+            ("ring_1proc", ring, (1, args.cycles, executor)),
+            ("stack_composed", stack, ("composed", duration, executor)),
+            ("stack_composed_topic", stack, ("composed", duration, executor, "topic"))]
+        if executor == "events" and not polling:
+            # the recorder woken by each message, as before it took them every bag.take_period_s; next to
+            # the loop it is compared with, as the machine's speed drifts over minutes
+            each = ("bag.take_period_s=0",)
+            cases.insert(2, ("stack_3proc_take_each", stack, ("", duration, executor, "call", each)))
         for label, fn, fargs in cases:
-            runs = [fn(*fargs) for _ in range(args.repeats)]  # type: ignore[operator]
+            runs = [fn(*fargs) for _ in range(args.repeats)]
             row[label] = statistics.median(runs)
             row[label + "_spread"] = max(runs) - min(runs)
             print(f"{executor + ('+poll' if polling else ''):>11} {label:<26} {row[label]:9.0f} cycles/s  (runs: "

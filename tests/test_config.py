@@ -36,6 +36,20 @@ def test_bad_values_are_refused_with_the_parameter_and_range_named(change: dict,
     assert expect in str(err.value)
 
 
+def test_a_real_time_recorder_history_shorter_than_two_takes_is_refused_naming_both_parameters() -> None:
+    # 1 kHz, a take every 10 ms: 10 samples of each topic reach the recorder between takes
+    base = {"timing.mode": "realtime", "dt_s": 1e-3, "bag.take_period_s": 0.01}
+    with pytest.raises(ConfigError) as err:
+        make_config(chain_params(2, **base, **{"realtime.recorder_depth": 19}))
+    text = str(err.value)
+    assert "realtime.recorder_depth = 19" in text and "bag.take_period_s = 0.01" in text
+    assert "realtime.recorder_depth >= 20" in text and "bag.take_period_s <= 0.009" in text
+    make_config(chain_params(2, **base, **{"realtime.recorder_depth": 20}))
+    # a recorder woken by each message, and lockstep (keep-all), need no depth
+    make_config(chain_params(2, **{**base, "bag.take_period_s": 0.0}, **{"realtime.recorder_depth": 1}))
+    make_config(chain_params(2, **{**base, "timing.mode": "lockstep"}, **{"realtime.recorder_depth": 1}))
+
+
 def test_missing_required_parameter_is_named() -> None:
     params = chain_params(2)
     del params["sccdc.L"]

@@ -269,6 +269,11 @@ SCHEMA: tuple[Param, ...] = (
           description="recorder: rosbag2 storage format"),
     Param(name="bag.split_s", kind="double", lo=1e-3, hi=1e9, default=1.0,
           description="recorder: length of one bag split, in the bag's time base [s]"),
+    Param(name="bag.take_period_s", kind="double", lo=0.0, hi=1.0, default=0.01, read_only=True,
+          description="recorder: how often it takes what reached its subscriptions, in wall time [s]; 0 takes "
+                      "each message as it arrives, one wake-up each (those wake-ups were a third of its CPU in "
+                      "lockstep, CPU the loop shares: docs/performance.md). In real time the log time is the "
+                      "middleware's receive time either way"),
     Param(name="bag.expect_samples", kind="integer", lo=0, hi=10**12, derived=lambda p: 0,
           description="recorder: stop once this many plant samples (and what answers them) are recorded; 0: "
                       "run until stopped (the launch file sets duration_s / dt_s + 1)"),
@@ -599,7 +604,23 @@ def validate(raw: Mapping[str, Any], source: str = "<config>") -> dict[str, Any]
                                   "is not set); a sweep draws only constants the plant has")
             out[name] = check_value(SWEEP_CONSTANT_PARAM, name, value, n)
     _check_interface(out, source)
+    _check_recorder(out, source)
     return out
+
+
+def _check_recorder(p: Mapping[str, Any], source: str) -> None:
+    """In real time the recorder's best-effort history must hold what arrives between two takes, twice over."""
+    take_s = p["bag.take_period_s"]
+    if p["timing.mode"] != "realtime" or take_s == 0:
+        return
+    need = 2 * math.ceil(take_s / p["dt_s"] - 1e-9)
+    if p["realtime.recorder_depth"] < need:
+        raise ConfigError(
+            f"{source}: realtime.recorder_depth = {p['realtime.recorder_depth']} holds fewer samples than reach "
+            f"the recorder in two of its takes (bag.take_period_s = {take_s:g} s at dt_s = {p['dt_s']:g} s: "
+            f"{need}); the best-effort recorder would lose the rest. Valid: realtime.recorder_depth >= {need}, "
+            f"or bag.take_period_s <= {p['realtime.recorder_depth'] // 2 * p['dt_s']:g} (0 takes each message "
+            "as it arrives)")
 
 
 def _check_interface(p: Mapping[str, Any], source: str) -> None:

@@ -1,9 +1,15 @@
 """Recorder node: every stack topic into split rosbag2 bags, with a sequence-number audit.
 
 Subscribes reliable + keep-all to the stack's topics (relative names: a namespace moves
-the recorder with its stack), takes the serialized bytes as they arrive and writes them
-unchanged, reading only the stamp and sequence numbers from the CDR (:mod:`.cdr`). A
-retransmitted sample (same topic, same sequence number) is written once.
+the recorder with its stack), takes the serialized bytes and writes them unchanged,
+reading only the stamp and sequence numbers from the CDR (:mod:`.cdr`). A retransmitted
+sample (same topic, same sequence number) is written once.
+
+It takes what arrived every ``bag.take_period_s`` of wall time, not at each message: the
+recorder is off the loop's path, and a wake-up per message cost it a third of its CPU,
+which the loop's processes share (:meth:`RecorderNode.take`). Those subscriptions belong
+to a second node no executor spins (``recorder_intake``), so the middleware queues what
+arrives until the take.
 
 Time base: a lockstep bag is in sim time (a message's log time is its header stamp, the
 sample's time; ``clock`` is recorded); a real-time bag in system time (the log time is
@@ -22,6 +28,7 @@ soon gives states the input gates refuse, and the loop would wait for answers fo
 
 from __future__ import annotations
 
+import bisect
 import json
 import sys
 import time
@@ -29,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.utilities import ok
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -54,6 +62,8 @@ _CLASSES: dict[str, Any] = {
 
 #: how often each topic's publishers are counted (wall seconds)
 AUDIT_EVERY_S = 0.02
+#: how long before a take the messages it records were received at the latest (RecorderNode.take)
+TAKE_MARGIN_NS = 1_000_000
 #: real time: silence after the run's expected end that ends a recording whose last samples were lost
 QUIET_S = 2.0
 
@@ -94,19 +104,38 @@ class RecorderNode(common.StackNode):
         self.last_t_s = 0.0
         self.wall_first: float | None = None
         self.wall_last = 0.0
+        #: receive times of the first and the last plant sample (system ns): the loop's own time
+        self.recv_first_ns = self.recv_last_ns = 0
         self.last_report = time.monotonic()
         self.started_wall = time.monotonic()
         self.path.mkdir(parents=True)
         self.subs: dict[str, Any] = {}
+        take_s = cfg.params["bag.take_period_s"]
+        #: subscriptions taken from by :meth:`take`: (topic, rcl handle, message class)
+        self.taken: list[tuple[str, Any, Any]] = []
+        #: taken, but received after the take began: recorded by the next (:meth:`take`)
+        self.held: list[tuple[int, int, str, bytes]] = []
+        # no executor knows this node, so nothing wakes for its subscriptions' messages
+        self.intake = Node("recorder_intake", namespace=self.get_namespace()) if take_s > 0 else None
         tapped = self.tap.topics if self.tap is not None else frozenset()
         for topic in self.recorded:
             if topic in tapped:  # handed over by its publisher in this process (common.Tap)
                 self.subs[topic] = common.GraphWatch(self, topic)
                 continue
-            qos = common.STOP_QOS if topic == topics.STOP else common.recorder_qos(cfg)
-            self.subs[topic] = self.create_subscription(_CLASSES[topic], topic, self._make_cb(topic), qos, raw=True)
+            if topic == topics.STOP or self.intake is None:  # a stop acts at once (it is rare)
+                qos = common.STOP_QOS if topic == topics.STOP else common.recorder_qos(cfg)
+                self.subs[topic] = self.create_subscription(_CLASSES[topic], topic, self._make_cb(topic), qos,
+                                                            raw=True)
+                continue
+            # the recorder's own remaps resolve the name; the intake subscribes to the result
+            sub = self.intake.create_subscription(_CLASSES[topic], self.resolve_topic_name(topic), _never,
+                                                  common.recorder_qos(cfg), raw=True)
+            self.subs[topic] = sub
+            self.taken.append((topic, sub.handle, _CLASSES[topic]))
+        if self.intake is not None:
+            self.create_timer(take_s, self.take)
         if self.tap is not None:
-            self.tap.sink = self.on_message
+            self.tap.sink = self._tapped
         self.names = {t: sub.topic_name for t, sub in self.subs.items()}  # resolved: namespace and remaps
         self.qos_cache: dict[str, list[Qos]] = {}
         self.create_timer(1.0, self.refresh_qos)
@@ -132,8 +161,34 @@ class RecorderNode(common.StackNode):
 
     def _make_cb(self, topic: str) -> Any:
         def cb(data: bytes) -> None:
-            self.on_message(topic, data)
+            self.on_message(topic, data, time.time_ns())
         return cb
+
+    def _tapped(self, topic: str, data: bytes) -> None:
+        self.on_message(topic, data, time.time_ns())
+
+    def take(self, everything: bool = False) -> None:
+        """Record what reached the intake's subscriptions before this take began, in the order received.
+
+        Each topic is taken in turn while the loop runs on, so a topic taken later holds
+        samples the earlier ones do not have yet; recorded as they come, those later samples
+        opened bag splits ahead of the others (a test saw a split of commands alone). So a
+        take records only what was received before it began (the middleware's receive
+        stamps, system time, which a real-time bag logs) and keeps the rest for the next;
+        ``everything`` records all of it (the end). The cut lies ``TAKE_MARGIN_NS`` before the
+        take: a message is stamped as received a moment before its reader holds it.
+        """
+        cutoff = time.time_ns() - TAKE_MARGIN_NS
+        batch = self.held
+        for rank, (topic, handle, cls) in enumerate(self.taken):
+            while (got := handle.take_message(cls, True)) is not None:
+                data, info = got
+                batch.append((info["received_timestamp"], rank, topic, data))
+        batch.sort(key=_received_order)
+        upto = len(batch) if everything else bisect.bisect_right(batch, cutoff, key=_received_ns)
+        self.held = batch[upto:]
+        for recv_ns, _, topic, data in batch[:upto]:
+            self.on_message(topic, data, recv_ns)
 
     def offered_qos(self, name: str) -> list[Qos]:
         """The QoS each publisher of ``name`` offers, as rosbag2 records it (for replay to offer the same).
@@ -169,7 +224,8 @@ class RecorderNode(common.StackNode):
                 self.get_logger().error(f"untrusted source: {self.names[topic]} has {count} publishers "
                                         f"(expected {want})")
 
-    def on_message(self, topic: str, data: bytes) -> None:
+    def on_message(self, topic: str, data: bytes, recv_ns: int) -> None:
+        """Audit and record one message; ``recv_ns``: when it was received (system time, ns)."""
         if self.finished:
             return
         failure = ""
@@ -206,7 +262,7 @@ class RecorderNode(common.StackNode):
             self.last_joint_states = data
         # one time base per bag: sim time in lockstep (a message's log time is its sample's time;
         # /clock is recorded), the receive time in real time, as rosbag2 records
-        log_ns = time.time_ns() if self.realtime else (stamp_ns if stamp_ns >= 0 else round(self.last_t_s * 1e9))
+        log_ns = recv_ns if self.realtime else (stamp_ns if stamp_ns >= 0 else round(self.last_t_s * 1e9))
         if not self.qos_cache:
             self.refresh_qos()  # every publisher is matched before the first sample goes out
         self.recording.write(self.names[topic], log_ns, data)
@@ -215,8 +271,10 @@ class RecorderNode(common.StackNode):
             self.last_t_s = stamp_ns / 1e9 if not self.realtime else self.last_t_s + self.cfg.dt_s
             now = time.monotonic()
             self.wall_last = now
+            self.recv_last_ns = recv_ns
             if self.wall_first is None:
                 self.wall_first = now
+                self.recv_first_ns = recv_ns
             if now - self.last_report > 0.5:
                 self.last_report = now
                 print(f"SCCDC_PROGRESS {self.last_t_s:.6f}", flush=True)
@@ -280,6 +338,7 @@ class RecorderNode(common.StackNode):
         end = time.monotonic() + seconds
         while ok() and time.monotonic() < end:
             spin()
+        self.take(everything=True)
         self.finished = True
 
     def audit(self) -> dict[str, Any]:
@@ -308,7 +367,7 @@ class RecorderNode(common.StackNode):
                 "untrusted_sources": [{k: v for k, v in e.items() if k != "told"} for e in self.untrusted.values()],
                 "wall_s": time.monotonic() - self.started_wall,
                 # first to last plant sample seen: the loop's own time, start-up excluded
-                "loop_wall_s": (self.wall_last - self.wall_first) if self.wall_first is not None else 0.0}
+                "loop_wall_s": (self.recv_last_ns - self.recv_first_ns) / 1e9}
 
     def exit_code(self) -> int:
         """1 when a message is missing, a source was untrusted or a stop came from elsewhere."""
@@ -318,6 +377,7 @@ class RecorderNode(common.StackNode):
         return 1 if bad else 0
 
     def close(self) -> None:
+        self.take(everything=True)  # what arrived since the last take (a run ended by a signal, too)
         self.recording.close()
         doc = self.audit()
         (self.path / "recording.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
@@ -330,6 +390,24 @@ class RecorderNode(common.StackNode):
         lines = [f"{t}: {e['recorded']} recorded" + (f" of {e['published']} published" if "published" in e else "")
                  for t, e in doc["topics"].items()]
         self.get_logger().info(f"bag closed ({doc['splits']} splits): {verdict}; " + "; ".join(lines))
+
+
+    def destroy_node(self) -> None:
+        if self.intake is not None:
+            self.intake.destroy_node()
+        super().destroy_node()
+
+
+def _never(_: Any) -> None:
+    """The intake's subscriptions are taken from (RecorderNode.take), never called back."""
+
+
+def _received_order(item: tuple[int, int, str, bytes]) -> tuple[int, int]:
+    return item[0], item[1]
+
+
+def _received_ns(item: tuple[int, int, str, bytes]) -> int:
+    return item[0]
 
 
 def _qos(q: Any) -> Qos:
