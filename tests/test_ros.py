@@ -25,7 +25,7 @@ rclpy = pytest.importorskip("rclpy", reason="ROS 2 wheels not importable (run th
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
-from rclpy.serialization import deserialize_message  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 
 from sccdc_controller import analysis, bags, runner  # noqa: E402
 from sccdc_controller.core import config as cfgmod  # noqa: E402
@@ -108,6 +108,8 @@ def test_launch_file_parses_and_names_existing_executables_and_params() -> None:
     [("example1", "sccdc", False, []), ("example2", "sccdc", False, []), ("example2", "pi", True, []),
      # the actuator's limits and the measurement noise live in the same core objects
      ("example1", "sccdc", True, ["plant.u_max=1e4", "plant.du_max=5e7", "plant.noise_std=[0.001,0.05]"]),
+     # a recorder woken by each message, as it was before it took them every bag.take_period_s
+     ("example1", "sccdc", False, ["bag.take_period_s=0"]),
      # MuJoCo as the truth, through JointState and Float64MultiArray; noise and scales round-trip too
      ("mujoco_pendulum", "sccdc", False, []),
      ("mujoco_pendulum", "fnrcdc", True, ["plant.noise_std=[0.001,0.01]", "interface.scale=[2.0,0.5]",
@@ -602,6 +604,13 @@ def test_hostile_messages_are_rejected_counted_and_never_reach_the_command(
                 sent[stream] += 1
             gate = h.node.state_gate if stream == "state" else h.node.est_gate
             _spin_until(h.ex, lambda g=gate, st=stream: g.counters.rejected_total >= sent[st], 60)
+        if stream == "estimate":
+            # the controller reads its estimate from the CDR bytes: truncated ones are refused by the reader
+            whole = serialize_message(_to_rclpy(estimates[last.seq], EsoEstimate))
+            for i in range(per_class):
+                h.est_pub.publish(whole[:4 + i % (len(whole) - 12)])
+                sent[stream] += 1
+            _spin_until(h.ex, lambda: h.node.est_gate.counters.rejected_total >= sent["estimate"], 60)
         gate = h.node.state_gate if stream == "state" else h.node.est_gate
         figure(f"hostile_{stream}", gate.counters.rejected_total,
                f"hostile {stream} messages: sent {sent[stream]}, rejected {gate.counters.rejected_total}: "
@@ -853,7 +862,8 @@ def test_killed_recorder_loses_at_most_the_open_split_and_closed_splits_stay_rea
           f"kept, lost at most the open split ({per_split} samples = {split_s:g} s)")
 
 
-def test_real_time_mode_paces_the_plant_by_the_wall_clock(tmp_path: Path) -> None:
+@pytest.mark.parametrize("composed", [True, False], ids=["composed", "processes"])
+def test_real_time_mode_paces_the_plant_by_the_wall_clock(composed: bool, tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     # 200 Hz: what the whole stack in one process sustains on the slowest machine this suite met
     # (a 2-vCPU VM on which it kept 1 kHz one day and 1.2 ms periods another); docs/performance.md
@@ -861,7 +871,7 @@ def test_real_time_mode_paces_the_plant_by_the_wall_clock(tmp_path: Path) -> Non
     duration, dt = 0.5, 5e-3
     before = time.time_ns()
     runner.run_stack(str(EXAMPLES / "example2.yaml"), "sccdc", duration, dt, bag,
-                     ["timing.mode=realtime", f"dt_s={dt}"], composed=True, quiet=True)
+                     ["timing.mode=realtime", f"dt_s={dt}"], composed=composed, quiet=True)
     after = time.time_ns()
     # one time base, the receive time: the bag spans the run, no message sits at 0 (sim time)
     meta = bags.read_metadata(bag / "metadata.yaml")
@@ -869,6 +879,11 @@ def test_real_time_mode_paces_the_plant_by_the_wall_clock(tmp_path: Path) -> Non
     assert before <= start and start + span <= after
     assert 0.9 * duration * 1e9 <= span <= after - before
     assert all(f["starting_time"]["nanoseconds_since_epoch"] >= before for f in meta["files"])
+    # the log time is when the message was received: after the plant stamped its sample (its
+    # wall clock), whether the recorder was handed it or took it from the middleware later
+    stamped = [(ts, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+               for _, ts, msg in bags.messages(bag, ("/plant/state", "/controller/command"))]
+    assert stamped and all(stamp <= ts <= after for ts, stamp in stamped)
     audit = json.loads((bag / "recording.json").read_text())
     states = audit["topics"]["/plant/state"]
     assert states["recorded"] == states["published"] == round(duration / dt) + 1
@@ -1390,10 +1405,9 @@ def test_a_tapped_publisher_hands_the_recorder_of_its_process_the_bytes_a_subscr
     node.destroy_node()
 
 
-def test_the_recorders_cdr_reader_finds_the_fields_rclpy_serialized() -> None:
+def test_the_cdr_readers_find_the_fields_rclpy_serialized() -> None:
     from hypothesis import given, settings
     from hypothesis import strategies as st
-    from rclpy.serialization import serialize_message
 
     from sccdc_controller.nodes import cdr
     from sccdc_msgs.msg import ConstraintStatus
@@ -1426,6 +1440,25 @@ def test_the_recorders_cdr_reader_finds_the_fields_rclpy_serialized() -> None:
         assert cdr.plant_truth(serialize_message(msg)) == want
 
     check()
+
+    # the controller's estimate input and the plant's command input, read without message objects
+    @settings(max_examples=300, deadline=None)
+    @given(frame=st.text(max_size=9), seqs=st.tuples(st.integers(0, 2**64 - 1), st.integers(0, 2**64 - 1)),
+           stamp=st.tuples(st.integers(-2**31, 2**31 - 1), st.integers(0, 999_999_999)),
+           parts=st.tuples(arrays, arrays, arrays, arrays), u=floats)
+    def check_inputs(frame: str, seqs: tuple[int, int], stamp: tuple[int, int],
+                     parts: tuple[list[float], ...], u: float) -> None:
+        est = EsoEstimate(seq=seqs[0], state_seq=seqs[1], q=parts[0], xe_hat=parts[1], q_next=parts[2],
+                          q_next_du=parts[3])
+        cmd = ControlCommand(seq=seqs[0], state_seq=seqs[1], u=u)
+        stamp_ns = stamp[0] * 10**9 + stamp[1]
+        for m in (est, cmd):
+            m.header.frame_id = frame
+            m.header.stamp.sec, m.header.stamp.nanosec = stamp
+        assert cdr.estimate(serialize_message(est)) == (stamp_ns, *seqs, *(tuple(p) for p in parts))
+        assert cdr.command(serialize_message(cmd)) == (stamp_ns, *seqs, u)
+
+    check_inputs()
 
 
 def test_a_process_whose_teardown_hangs_keeps_the_exit_code_it_decided_and_one_that_said_nothing_does_not(

@@ -85,7 +85,7 @@ class PlantSimNode(common.StackNode):
         self.match = common.MatchGate(self, cfg, expected)
         callback = self.on_command_rt if self.realtime else self.on_command
         self.cmd_sub = self.create_subscription(self.command_source.msg_type, self.command_source.topic, callback,
-                                                common.STACK_QOS)
+                                                common.STACK_QOS, raw=self.command_source.raw)
         self.sources = common.SourceGate(self, cfg, {"command": self.cmd_sub})
         self.trusted_snapshot = self.cmd_gate.snapshot()
         self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)
@@ -244,7 +244,7 @@ class PlantSimNode(common.StackNode):
             self.commands_seen += 1
             if not self.command_source.float64:
                 # sample-to-command latency on the plant's own clock (the stamp is its own)
-                self.latency_ms.add((self.now_ns() - common.stamp_ns(msg)) / 1e6)
+                self.latency_ms.add((self.now_ns() - stamp_ns) / 1e6)
                 self.late += state_seq < self.plant.k  # after the next sample was taken: a period late
         self.u_latest = self.last_trusted_u = u
         self.started = True

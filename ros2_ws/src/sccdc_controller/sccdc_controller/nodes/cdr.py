@@ -73,6 +73,20 @@ def command(data: bytes) -> tuple[int, int, int, float]:
     return stamp_ns, int(seq), int(state_seq), float(u)
 
 
+def estimate(data: bytes) -> tuple[int, int, int, tuple[float, ...], tuple[float, ...], tuple[float, ...],
+                                    tuple[float, ...]]:
+    """``(stamp_ns, seq, state_seq, q, xe_hat, q_next, q_next_du)`` of an ``sccdc_msgs/EsoEstimate``."""
+    stamp_ns, start = _header(data)
+    if start + 16 > len(data):
+        raise CdrError("truncated sequence numbers")
+    seq, state_seq = _U64X2.unpack_from(data, start)
+    q, at = _f64_sequence(data, start + 16)
+    xe_hat, at = _f64_sequence(data, at)
+    q_next, at = _f64_sequence(data, at)
+    q_next_du, _ = _f64_sequence(data, at)
+    return stamp_ns, int(seq), int(state_seq), q, xe_hat, q_next, q_next_du
+
+
 def plant_truth(data: bytes) -> tuple[float, ...]:
     """The true state of an ``sccdc_msgs/PlantState``: ``x_true``, or ``x`` where it is empty.
 

@@ -41,7 +41,7 @@ from ..core.eso import build_observer_runtime
 from ..core.gate import InputGate, Verdict, stop_verdict
 from ..core.simulate import build_loop
 from ..core.watchdog import Mode, Watchdog, WatchdogParams
-from . import common, topics
+from . import cdr, common, topics
 from .handoff import Handoff, chosen
 from .joints import CommandSink, JointStateReader
 
@@ -108,7 +108,7 @@ class ControllerNode(common.StackNode):
                 inputs["state"] = self.create_subscription(PlantState, topics.STATE, self.on_state, qos,
                                                            event_callbacks=events.get(topics.STATE))
             inputs["estimate"] = self.create_subscription(EsoEstimate, topics.ESTIMATE, self.on_estimate, qos,
-                                                          event_callbacks=events.get(topics.ESTIMATE))
+                                                          event_callbacks=events.get(topics.ESTIMATE), raw=True)
         # with the handoff the ESO gates the state's publishers, and no estimate comes by topic
         self.sources = common.SourceGate(self, cfg, inputs)
         self.acted_state: PlantState | None = None
@@ -166,24 +166,29 @@ class ControllerNode(common.StackNode):
         st.u_applied = 0.0
         self.on_state(st)
 
-    def on_estimate(self, msg: EsoEstimate) -> None:
-        q, stamp = tuple(msg.q), common.stamp_ns(msg)
-        q_next, q_next_du = tuple(msg.q_next), tuple(msg.q_next_du)
-        verdict = self.est_gate.check(msg.state_seq, stamp, {"q": q, "xe_hat": tuple(msg.xe_hat), "q_next": q_next,
-                                                             "q_next_du": q_next_du})
+    def on_estimate(self, data: bytes) -> None:
+        # read from the CDR bytes (a raw subscription): deserializing into an EsoEstimate
+        # cost 12 us a sample, hot, of a cycle the loop's processes share on two CPUs
+        try:
+            stamp, _, state_seq, q, xe_hat, q_next, q_next_du = cdr.estimate(data)
+        except cdr.CdrError as exc:
+            self._take(self.est_gate.reject("layout", str(exc)), None, self.est_gate, "estimate")
+            return
+        verdict = self.est_gate.check(state_seq, stamp, {"q": q, "xe_hat": xe_hat, "q_next": q_next,
+                                                         "q_next_du": q_next_du})
         mine = self.finished_q
-        if mine is not None and mine[0] == msg.state_seq and verdict is Verdict.NEW:
+        if mine is not None and mine[0] == state_seq and verdict is Verdict.NEW:
             self.finished_q = None
             if mine[1] != q:
                 self.finishing = False
-                text = (f"the estimate of sample {msg.state_seq} finished here differs from the ESO's (max "
+                text = (f"the estimate of sample {state_seq} finished here differs from the ESO's (max "
                         f"|dq| = {max(abs(a - b) for a, b in zip(mine[1], q, strict=True)):.3g}): the two nodes' "
                         "eso.* or dt_s differ, or the ESO's estimate is wrong; from now on every sample waits for "
                         "the ESO's estimate")
                 self.get_logger().error(text)
                 if self.state is not None:
                     self.publish_diagnostics(self.state, text)
-        self._take(verdict, (msg.state_seq, stamp, q, q_next, q_next_du), self.est_gate, "estimate")
+        self._take(verdict, (state_seq, stamp, q, q_next, q_next_du), self.est_gate, "estimate")
 
     def on_handed(self, st: PlantState, q: tuple[float, ...]) -> None:
         """From the ESO of this process (:mod:`.handoff`): a sample its gate, ours too, passed as new."""

@@ -17,7 +17,7 @@ from sccdc_msgs.msg import ControlCommand, PlantState
 
 from ..core.config import Config
 from ..core.interfaces import JointMap, JointStateError, SampleClock, command_data, command_u, tag, tagged_seq
-from . import common, topics
+from . import cdr, common, topics
 
 
 class JointStateReader:
@@ -72,7 +72,11 @@ class CommandSink:
 
 
 class CommandSource:
-    """The command stream a node watches, as ``(seq, state_seq, stamp_ns, u)`` whatever its type."""
+    """The command stream a node watches, as ``(seq, state_seq, stamp_ns, u)`` whatever its type.
+
+    An ``sccdc_msgs/ControlCommand`` is read from its CDR bytes (subscribe with ``raw =
+    self.raw``): no message object is built for four numbers.
+    """
 
     def __init__(self, cfg: Config) -> None:
         i = cfg.interface
@@ -80,19 +84,21 @@ class CommandSource:
         self.size, self.index = i.command_size, i.command_index
         self.msg_type: Any = Float64MultiArray if self.float64 else ControlCommand
         self.topic = topics.EFFORT_COMMANDS if self.float64 else topics.COMMAND
+        self.raw = not self.float64
         self.untagged = 0
 
     def read(self, msg: Any, latest_sample: int) -> tuple[int, int, int, float]:
-        """Raises ValueError for a command of the wrong length (the gate counts it)."""
+        """Raises ValueError for a command of the wrong length or layout (the gate counts it)."""
         if not self.float64:
-            return int(msg.seq), int(msg.state_seq), common.stamp_ns(msg), float(msg.u)
+            stamp_ns, seq, state_seq, u = cdr.command(msg)
+            return seq, state_seq, stamp_ns, u
         u = command_u(msg.data, self.size, self.index)
         labels = [d.label for d in msg.layout.dim]
-        seq = tagged_seq(labels[0]) if labels else None
-        if seq is None:  # someone else's controller: the command answers the latest sample
+        tagged = tagged_seq(labels[0]) if labels else None
+        if tagged is None:  # someone else's controller: the command answers the latest sample
             self.untagged += 1
-            seq = latest_sample
-        return seq, seq, seq, u
+            tagged = latest_sample
+        return tagged, tagged, tagged, u
 
 
 class JointPublisher:
