@@ -187,7 +187,11 @@ class RecorderNode(common.StackNode):
         batch.sort(key=_received_order)
         upto = len(batch) if everything else bisect.bisect_right(batch, cutoff, key=_received_ns)
         self.held = batch[upto:]
-        for recv_ns, _, topic, data in batch[:upto]:
+        for i in range(upto):
+            if self.finished:  # complete: the drain records the rest (a dropped one would read as lost)
+                self.held[:0] = batch[i:upto]
+                return
+            recv_ns, _, topic, data = batch[i]
             self.on_message(topic, data, recv_ns)
 
     def offered_qos(self, name: str) -> list[Qos]:
