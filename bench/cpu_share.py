@@ -4,9 +4,10 @@ Run: ``python bench/cpu_share.py`` (after ``. bin/env.sh``). Runs the three-proc
 (``sccdc run config/example1.yaml``, as ``bench/ros_bench.py`` does) for 10^4 and for
 3x10^4 cycles, reads each node process's user + system CPU time from ``/proc`` while it
 runs, and divides the difference between the two runs by the difference in cycles, so
-start-up and teardown cancel. ``--polling`` holds the PM QoS request
-``realtime.cpu_dma_latency_us = 0`` makes (idle CPUs poll) for both runs. Prints one JSON
-document: cycles per second of each run, and microseconds of CPU per cycle per process and
+start-up and teardown cancel. ``--set NAME=VALUE`` overrides a parameter in both runs
+(``--set bag.take_period_s=0``: the recorder woken per message). ``--polling`` holds the PM
+QoS request ``realtime.cpu_dma_latency_us = 0`` makes (idle CPUs poll) for both runs.
+Prints one JSON document: cycles per second of each run, and microseconds of CPU per cycle per process and
 in all, against the machine's CPUs.
 """
 
@@ -46,7 +47,7 @@ def _node_cpu_s() -> dict[str, tuple[str, float]]:
     return out
 
 
-def run(cycles: int) -> tuple[float, dict[str, float]]:
+def run(cycles: int, sets: tuple[str, ...] = ()) -> tuple[float, dict[str, float]]:
     """The stack's cycles per second over ``cycles``, and each node's CPU seconds in all."""
     last: dict[str, tuple[str, float]] = {}
     stop = threading.Event()
@@ -59,7 +60,7 @@ def run(cycles: int) -> tuple[float, dict[str, float]]:
     watcher = threading.Thread(target=watch)
     watcher.start()
     try:
-        rate = ros_bench.stack("", cycles * 1e-4, "events")
+        rate = ros_bench.stack("", cycles * 1e-4, "events", "call", sets)
     finally:
         stop.set()
         watcher.join()
@@ -72,6 +73,8 @@ def run(cycles: int) -> tuple[float, dict[str, float]]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--polling", action="store_true", help="every CPU polling when idle (PM QoS 0)")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                    help="an override for both runs, as sccdc run --set (e.g. bag.take_period_s=0)")
     args = ap.parse_args()
     if args.polling:
         try:
@@ -81,13 +84,14 @@ def main() -> int:
             return 2
     try:
         short, long = 10_000, 30_000
-        rate_short, cpu_short = run(short)
-        rate_long, cpu_long = run(long)
+        rate_short, cpu_short = run(short, tuple(args.sets))
+        rate_long, cpu_long = run(long, tuple(args.sets))
     finally:
         release_cpu_latency()
     per_cycle = {n: 1e6 * (cpu_long[n] - cpu_short[n]) / (long - short) for n in NODES}
     total = sum(per_cycle.values())
     print(json.dumps({"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "polling": args.polling,
+                      "sets": args.sets,
                       "cycles_per_s": {str(short): rate_short, str(long): rate_long},
                       "cpu_us_per_cycle": {**per_cycle, "all": total},
                       "cpus_busy_at_the_long_rate": total * 1e-6 * rate_long, "cpus": os.cpu_count()}, indent=1))

@@ -167,8 +167,8 @@ class ControllerNode(common.StackNode):
         self.on_state(st)
 
     def on_estimate(self, data: bytes) -> None:
-        # read from the CDR bytes (a raw subscription): deserializing into an EsoEstimate
-        # cost 12 us a sample, hot, of a cycle the loop's processes share on two CPUs
+        # read from the CDR bytes (a raw subscription): no EsoEstimate object is built per
+        # sample, in a cycle whose CPU the loop's processes share on two CPUs
         try:
             stamp, _, state_seq, q, xe_hat, q_next, q_next_du = cdr.estimate(data)
         except cdr.CdrError as exc:
