@@ -116,7 +116,9 @@ class RecorderNode(common.StackNode):
         #: taken, but received after the take began: recorded by the next (:meth:`take`)
         self.held: list[tuple[int, int, str, bytes]] = []
         # no executor knows this node, so nothing wakes for its subscriptions' messages
-        self.intake = Node("recorder_intake", namespace=self.get_namespace()) if take_s > 0 else None
+        # (nor does it serve parameters or log: the recorder does)
+        self.intake = Node("recorder_intake", namespace=self.get_namespace(), start_parameter_services=False,
+                           enable_rosout=False) if take_s > 0 else None
         tapped = self.tap.topics if self.tap is not None else frozenset()
         for topic in self.recorded:
             if topic in tapped:  # handed over by its publisher in this process (common.Tap)
@@ -394,7 +396,6 @@ class RecorderNode(common.StackNode):
         lines = [f"{t}: {e['recorded']} recorded" + (f" of {e['published']} published" if "published" in e else "")
                  for t, e in doc["topics"].items()]
         self.get_logger().info(f"bag closed ({doc['splits']} splits): {verdict}; " + "; ".join(lines))
-
 
     def destroy_node(self) -> None:
         if self.intake is not None:
