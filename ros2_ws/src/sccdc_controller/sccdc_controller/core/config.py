@@ -271,7 +271,7 @@ SCHEMA: tuple[Param, ...] = (
           description="recorder: length of one bag split, in the bag's time base [s]"),
     Param(name="bag.take_period_s", kind="double", lo=0.0, hi=1.0, default=0.01, read_only=True,
           description="recorder: how often it takes what reached its subscriptions, in wall time [s]; 0 takes "
-                      "each message as it arrives, one wake-up each (those wake-ups were a third of its CPU in "
+                      "each message as it arrives, one wake-up each (those wake-ups were half of its CPU in "
                       "lockstep, CPU the loop shares: docs/performance.md). In real time the log time is the "
                       "middleware's receive time either way"),
     Param(name="bag.expect_samples", kind="integer", lo=0, hi=10**12, derived=lambda p: 0,

@@ -6,7 +6,7 @@ reading only the stamp and sequence numbers from the CDR (:mod:`.cdr`). A retran
 sample (same topic, same sequence number) is written once.
 
 It takes what arrived every ``bag.take_period_s`` of wall time, not at each message: the
-recorder is off the loop's path, and a wake-up per message cost it a third of its CPU,
+recorder is off the loop's path, and a wake-up per message cost it half of its CPU,
 which the loop's processes share (:meth:`RecorderNode.take`). Those subscriptions belong
 to a second node no executor spins (``recorder_intake``), so the middleware queues what
 arrives until the take.
