@@ -272,8 +272,8 @@ SCHEMA: tuple[Param, ...] = (
     Param(name="bag.take_period_s", kind="double", lo=0.0, hi=1.0, default=0.01, read_only=True,
           description="recorder: how often it takes what reached its subscriptions, in wall time [s]; 0 takes "
                       "each message as it arrives, one wake-up each (those wake-ups were half of its CPU in "
-                      "lockstep, CPU the loop shares: docs/performance.md). In real time the log time is the "
-                      "middleware's receive time either way"),
+                      "lockstep, CPU the loop shares: docs/performance.md). In real time a taken message's log "
+                      "time is the middleware's receive stamp; with 0, the clock when its callback runs"),
     Param(name="bag.expect_samples", kind="integer", lo=0, hi=10**12, derived=lambda p: 0,
           description="recorder: stop once this many plant samples (and what answers them) are recorded; 0: "
                       "run until stopped (the launch file sets duration_s / dt_s + 1)"),
