@@ -7,8 +7,8 @@ runs, and divides the difference between the two runs by the difference in cycle
 start-up and teardown cancel. ``--set NAME=VALUE`` overrides a parameter in both runs
 (``--set bag.take_period_s=0``: the recorder woken per message). ``--polling`` holds the PM
 QoS request ``realtime.cpu_dma_latency_us = 0`` makes (idle CPUs poll) for both runs.
-Prints one JSON document: cycles per second of each run, and microseconds of CPU per cycle per process and
-in all, against the machine's CPUs.
+Prints one JSON document: cycles per second of each run, and microseconds of CPU per cycle
+per process and in all, against the machine's CPUs.
 """
 
 from __future__ import annotations

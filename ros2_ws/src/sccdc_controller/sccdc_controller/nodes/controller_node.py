@@ -172,7 +172,7 @@ class ControllerNode(common.StackNode):
         try:
             stamp, _, state_seq, q, xe_hat, q_next, q_next_du = cdr.estimate(data)
         except cdr.CdrError as exc:
-            self._take(self.est_gate.reject("layout", str(exc)), None, self.est_gate, "estimate")
+            self._take(self.est_gate.reject("length", str(exc)), None, self.est_gate, "estimate")
             return
         verdict = self.est_gate.check(state_seq, stamp, {"q": q, "xe_hat": xe_hat, "q_next": q_next,
                                                          "q_next_du": q_next_du})

@@ -137,7 +137,7 @@ class RecorderNode(common.StackNode):
         if self.intake is not None:
             self.create_timer(take_s, self.take)
         if self.tap is not None:
-            self.tap.sink = self._tapped
+            self.tap.sink = self._arrived
         self.names = {t: sub.topic_name for t, sub in self.subs.items()}  # resolved: namespace and remaps
         self.qos_cache: dict[str, list[Qos]] = {}
         self.create_timer(1.0, self.refresh_qos)
@@ -163,10 +163,11 @@ class RecorderNode(common.StackNode):
 
     def _make_cb(self, topic: str) -> Any:
         def cb(data: bytes) -> None:
-            self.on_message(topic, data, time.time_ns())
+            self._arrived(topic, data)
         return cb
 
-    def _tapped(self, topic: str, data: bytes) -> None:
+    def _arrived(self, topic: str, data: bytes) -> None:
+        """A message handed over (common.Tap) or called back: received now."""
         self.on_message(topic, data, time.time_ns())
 
     def take(self, everything: bool = False) -> None:
