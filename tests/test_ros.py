@@ -897,18 +897,19 @@ def _assert_logged_when_received(bag: Path, after_ns: int) -> None:
     assert stamped and all(stamp <= ts <= after_ns for ts, stamp in stamped)
 
 
-def test_a_real_time_recorder_of_its_own_logs_what_it_takes_at_the_middlewares_receive_time(tmp_path: Path) -> None:
-    # three processes and a recorder that takes from the middleware (bag.take_period_s). Not
-    # asserted: that every sample is recorded. The best-effort recorder can miss the first
-    # ones (the plant's writer matched the recorder's reader before the reader matched the
-    # writer): 1 run in 7, with takes and without, on 2026-12-18; its audit counts them
+def test_a_real_time_recorder_of_its_own_logs_what_it_takes_at_the_middlewares_receive_time_and_misses_nothing(
+        tmp_path: Path) -> None:
+    # three processes and a recorder that takes from the middleware (bag.take_period_s). Before
+    # the plant waited for the recorder's ready (common.MatchGate) the best-effort recorder
+    # missed the first samples of 6 runs in 20 (2026-12-18)
     bag = tmp_path / "bag"
     duration, dt = 0.5, 5e-3
     runner.run_stack(str(EXAMPLES / "example2.yaml"), "sccdc", duration, dt, bag,
                      ["timing.mode=realtime", f"dt_s={dt}"], composed=False, quiet=True)
     _assert_logged_when_received(bag, time.time_ns())
-    states = json.loads((bag / "recording.json").read_text())["topics"]["/plant/state"]
-    assert states["recorded"] + states["missing"] == states["published"] == round(duration / dt) + 1
+    audit = json.loads((bag / "recording.json").read_text())
+    assert audit["topics"]["/plant/state"]["published"] == round(duration / dt) + 1
+    assert audit["recorded_equals_published"], audit["topics"]
 
 
 # ------------------------------------------------------------------------------------
@@ -1338,6 +1339,77 @@ def test_a_real_time_recording_that_lost_the_runs_last_samples_ends_when_the_loo
     assert audit["topics"]["/plant/state"]["tail_lost"] == 21 and not audit["recorded_equals_published"]
     rec.destroy_node()
     probe.destroy_node()
+
+
+def test_the_recorder_latches_ready_only_once_each_of_its_readers_has_matched_a_publisher(
+        tmp_path: Path, ros_context: Callable[[Path, list[str]], None]) -> None:
+    from std_msgs.msg import Empty
+
+    from sccdc_controller.nodes.common import LATCHED_QOS, make_executor
+    from sccdc_controller.nodes.recorder_node import RecorderNode
+    from sccdc_msgs.msg import ConstraintStatus
+
+    ros_context(EXAMPLES / "example2.yaml", ["timing.mode:=realtime", f"bag.path:={tmp_path / 'bag'}"])
+    rec = RecorderNode()
+    probe = rclpy.create_node("probe")
+    ready: list[Any] = []
+    probe.create_subscription(Empty, topics.RECORDER_READY, ready.append, LATCHED_QOS)
+    ex = make_executor("single")
+    ex.add_node(rec)
+    ex.add_node(probe)
+    loop = [(PlantState, topics.STATE), (EsoEstimate, topics.ESTIMATE), (ControlCommand, topics.COMMAND),
+            (ConstraintStatus, topics.STATUS)]
+    pubs = []
+    try:
+        for cls, topic in loop:  # one loop topic after another gets its publisher
+            end = time.monotonic() + 0.3
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.01)
+            assert not ready, f"ready before {topic} had a publisher"
+            pubs.append(probe.create_publisher(cls, topic, STACK_QOS))
+        _spin_until(ex, lambda: bool(ready))
+        # the reader's side of each match, which a best-effort reader needs to take a sample
+        assert all(rec.subs[t].get_publisher_count() >= 1 for _, t in loop)
+    finally:
+        ex.shutdown()
+        rec.destroy_node()
+        probe.destroy_node()
+
+
+def test_the_plant_starts_the_loop_only_once_the_recorder_is_ready(
+        ros_context: Callable[[Path, list[str]], None]) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Empty
+
+    from plant_sim.plant_node import PlantSimNode
+    from sccdc_controller.nodes.common import LATCHED_QOS, make_executor
+
+    ros_context(EXAMPLES / "example2.yaml", ["lockstep.wait:=true", "lockstep.recorder:=true",
+                                             "sources.expected_publishers:=0"])
+    plant = PlantSimNode()
+    stand_in = rclpy.create_node("stand_in")  # the ESO, the controller and the recorder, as writers count them
+    states: list[int] = []
+    for _ in range(3):
+        stand_in.create_subscription(PlantState, topics.STATE, lambda m: states.append(m.seq), STACK_QOS)
+    stand_in.create_subscription(Clock, topics.CLOCK, lambda m: None, STACK_QOS)
+    stand_in.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, lambda m: None, STACK_QOS)
+    ex = make_executor("single")
+    ex.add_node(plant)
+    ex.add_node(stand_in)
+    try:
+        _spin_until(ex, lambda: plant.state_pub.get_subscription_count() >= 3)
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        assert not states and not plant.started  # every writer matched, the recorder silent
+        stand_in.create_publisher(Empty, topics.RECORDER_READY, LATCHED_QOS).publish(Empty())
+        _spin_until(ex, lambda: bool(states))
+        assert states[0] == 0 and plant.started
+    finally:
+        ex.shutdown()
+        plant.destroy_node()
+        stand_in.destroy_node()
 
 
 def test_the_cdr_writer_gives_the_wire_layout_that_rosbags_and_rclpy_decode_back_to_the_message() -> None:

@@ -82,7 +82,7 @@ class PlantSimNode(common.StackNode):
             expected = [common.Readers(self.state_pub, readers + supervisor), common.Readers(self.diag_pub, 0)]
         if not self.realtime:
             expected.append(common.Readers(self.clock_pub, 0))
-        self.match = common.MatchGate(self, cfg, expected)
+        self.match = common.MatchGate(self, cfg, expected, recorder_ready=True)
         callback = self.on_command_rt if self.realtime else self.on_command
         self.cmd_sub = self.create_subscription(self.command_source.msg_type, self.command_source.topic, callback,
                                                 common.STACK_QOS, raw=self.command_source.raw)

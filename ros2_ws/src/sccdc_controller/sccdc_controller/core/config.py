@@ -260,9 +260,10 @@ SCHEMA: tuple[Param, ...] = (
           description="wall time without a command before the plant re-sends its state [s]"),
     Param(name="lockstep.wait", kind="bool", default=True,
           description="each node publishes its first sample only once every publisher of it is matched with its "
-                      "expected subscribers (plant, ESO, controller, and the recorder when lockstep.recorder)"),
+                      "expected subscribers (plant, ESO, controller, and the recorder when lockstep.recorder), and "
+                      "the plant once the recorder has latched recorder/ready (each of its readers matched)"),
     Param(name="lockstep.recorder", kind="bool", default=False,
-          description="lockstep: a recorder subscribes to every stack topic"),
+          description="a recorder subscribes to every stack topic (in either timing mode): the nodes wait for it"),
     Param(name="bag.path", kind="string", default="",
           description="recorder: directory of the bag to write (must not exist)"),
     Param(name="bag.storage", kind="string", choices=get_args(Storage), default="mcap",

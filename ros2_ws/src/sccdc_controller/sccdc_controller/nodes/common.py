@@ -39,6 +39,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProf
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.utilities import get_default_context, try_shutdown
+from std_msgs.msg import Empty
 
 from ..app import internal_error
 from ..core import config as cfgmod
@@ -56,9 +57,10 @@ STACK_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-#: latched: the supervisor's stop stays valid for whoever subscribes later
-STOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: latched: the supervisor's stop, and the recorder's ready, stay valid for whoever subscribes later
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STOP_QOS = LATCHED_QOS
 
 
 def stream_qos(cfg: cfgmod.Config) -> QoSProfile:
@@ -348,20 +350,36 @@ class MatchGate:
     A sample published before a subscriber is matched is lost to it; in lockstep the plant
     re-sends its sample until answered, so a node that is not ready yet simply drops the
     sample.
+
+    A publisher's count is the writer's side of each match, and a reader drops what comes
+    from a writer it has not matched yet (Fast DDS): in real time, where the recorder is
+    best effort, it lost the first 9-18 samples of about one three-process run in four at
+    200 Hz, every writer counting it matched. So the node that starts the loop
+    (``recorder_ready``, the plant) also waits for the recorder to say that each of its
+    readers has matched its publisher (:data:`~.topics.RECORDER_READY`, latched).
     """
 
-    def __init__(self, node: Node, cfg: cfgmod.Config, expected: Sequence[Readers]) -> None:
+    def __init__(self, node: Node, cfg: cfgmod.Config, expected: Sequence[Readers],
+                 recorder_ready: bool = False) -> None:
         rec = 1 if cfg.lockstep.recorder else 0
         self.enabled = cfg.lockstep.wait  # in real time too: a sample published early is lost
         self.expected = [(r.publisher, r.subscribers + rec * r.recorder) for r in expected]
         self.ready = not self.enabled
+        self.recorder_matched = not (self.enabled and rec and recorder_ready)
+        if not self.recorder_matched:
+            self._ready_sub = node.create_subscription(Empty, topics.RECORDER_READY, self._on_recorder_ready,
+                                                       LATCHED_QOS)
         self.node = node
         self._since = time.monotonic()
         self._told = self._since
 
+    def _on_recorder_ready(self, _msg: Any) -> None:
+        self.recorder_matched = True
+
     def check(self) -> bool:
         if not self.ready:
-            self.ready = all(pub.get_subscription_count() >= want for pub, want in self.expected)
+            self.ready = self.recorder_matched and all(
+                pub.get_subscription_count() >= want for pub, want in self.expected)
             if self.ready:
                 self.node.get_logger().info("every publisher matched; the loop can start")
                 # what discovery allocated since spin_nodes froze the rest, out of the collector's
@@ -373,6 +391,9 @@ class MatchGate:
                 self._told = time.monotonic()
                 short = [f"{pub.topic_name} {pub.get_subscription_count()}/{want}"
                          for pub, want in self.expected if pub.get_subscription_count() < want]
+                if not self.recorder_matched:
+                    short.append(f"{self.node.resolve_topic_name(topics.RECORDER_READY)} not received "
+                                 "(the recorder's readers are not all matched)")
                 self.node.get_logger().warn(
                     f"waiting {self._told - self._since:.0f} s for subscribers: " + ", ".join(short))
         return self.ready

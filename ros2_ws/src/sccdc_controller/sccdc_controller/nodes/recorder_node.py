@@ -42,7 +42,7 @@ from rclpy.utilities import ok
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Empty, Float64MultiArray, String
 
 from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantState
 
@@ -64,6 +64,10 @@ _CLASSES: dict[str, Any] = {
 AUDIT_EVERY_S = 0.02
 #: how long before a take the messages it records were received at the latest (RecorderNode.take)
 TAKE_MARGIN_NS = 1_000_000
+#: how often the recorder looks whether each of its readers has matched a publisher, until all have (s)
+READY_CHECK_S = 0.005
+#: how long until it says which have not
+READY_WARN_S = 2.0
 #: real time: silence after the run's expected end that ends a recording whose last samples were lost
 QUIET_S = 2.0
 
@@ -158,8 +162,30 @@ class RecorderNode(common.StackNode):
         if not self.realtime:
             self.expected_publishers[topics.CLOCK] = 1
         self.expected_publishers[topics.STOP] = 1 if cfg.supervisor.enabled else 0
+        # the start-up handshake: the plant starts the loop once this is latched (common.MatchGate)
+        self.ready_pub = self.create_publisher(Empty, topics.RECORDER_READY, common.LATCHED_QOS)
+        self.ready_told = False
+        self.ready_timer = self.create_timer(READY_CHECK_S, self.check_ready)
         self.get_logger().info(f"recording to {self.path} ({cfg.bag.storage}, splits of {cfg.bag.split_s:g} s, "
                                f"{'system' if self.realtime else 'sim'} time)")
+
+    def check_ready(self) -> None:
+        """Latch :data:`~.topics.RECORDER_READY` once each reader has matched a publisher, as the reader counts.
+
+        A writer that counts this reader matched may still be unknown to it, and what it
+        sends until then is dropped (best effort in real time: lost).
+        """
+        short = [f"{self.names[t]} {n}/{want}" for t, want in self.expected_publishers.items()
+                 if t != topics.STOP and (n := self.subs[t].get_publisher_count()) < want]
+        if short:
+            if not self.ready_told and time.monotonic() - self.started_wall > READY_WARN_S:
+                self.ready_told = True
+                self.get_logger().warning(f"not ready after {READY_WARN_S:g} s: readers without their publisher: "
+                                          + ", ".join(short) + "; the plant waits for this recorder")
+            return
+        self.ready_timer.cancel()
+        self.ready_pub.publish(Empty())
+        self.get_logger().info(f"every reader matched its publisher: {self.ready_pub.topic_name} latched")
 
     def _make_cb(self, topic: str) -> Any:
         def cb(data: bytes) -> None:

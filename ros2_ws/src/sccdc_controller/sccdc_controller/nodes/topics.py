@@ -15,6 +15,8 @@ STATUS = "controller/status"
 DIAGNOSTICS = "diagnostics"
 CLOCK = "clock"
 STOP = "supervisor/stop"
+#: the recorder's start-up handshake (latched): every reader of it has matched its publisher
+RECORDER_READY = "recorder/ready"
 #: ros2_control's conventions (joint_state_broadcaster, a forward command controller)
 JOINT_STATES = "joint_states"
 EFFORT_COMMANDS = "effort_controller/commands"
