@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from sccdc_controller import bags, cli
@@ -472,6 +472,7 @@ def test_replay_refuses_a_topic_whose_type_was_edited(tmp_path: Path) -> None:
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(st.integers(min_value=0, max_value=2**32), st.integers(min_value=1, max_value=64),
        st.sampled_from(["example1_sccdc", "example2_fnrcdc"]), st.booleans())
+@example(47339, 50, "example2_fnrcdc", False)  # an sqlite3 cell handed back a timestamp as bytes (2026-12-18)
 def test_randomly_corrupted_bags_read_or_give_a_bag_error(tmp_path_factory: pytest.TempPathFactory, seed: int,
                                                           flips: int, name: str, in_metadata: bool) -> None:
     rng = np.random.default_rng(seed)

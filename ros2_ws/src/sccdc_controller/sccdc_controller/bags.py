@@ -156,6 +156,11 @@ def _iterate(path: str | Path, topics: tuple[str, ...] | None, decode: bool) -> 
         try:
             conns = [c for c in reader.connections if topics is None or c.topic in topics]
             for conn, ts, raw in reader.messages(connections=conns):
+                # a damaged sqlite3 file hands back whatever its cells hold (bytes for a timestamp
+                # was seen; an integer for the data would be taken as a length by bytes())
+                if type(ts) is not int or not isinstance(raw, (bytes, bytearray, memoryview)):
+                    raise BagError(f"{split}: damaged bag: a message of {conn.topic} with a timestamp of type "
+                                   f"{type(ts).__name__} and data of type {type(raw).__name__}")
                 yield conn.topic, conn.msgtype, ts, reader.deserialize(raw, conn.msgtype) if decode else bytes(raw)
         except BagError:
             raise
