@@ -604,14 +604,15 @@ def test_hostile_messages_are_rejected_counted_and_never_reach_the_command(
                 sent[stream] += 1
             gate = h.node.state_gate if stream == "state" else h.node.est_gate
             _spin_until(h.ex, lambda g=gate, st=stream: g.counters.rejected_total >= sent[st], 60)
-        if stream == "estimate":
-            # the controller reads its estimate from the CDR bytes: truncated ones are refused by the reader
-            whole = serialize_message(_to_rclpy(estimates[last.seq], EsoEstimate))
-            for i in range(per_class):
-                h.est_pub.publish(whole[:4 + i % (len(whole) - 12)])
-                sent[stream] += 1
-            _spin_until(h.ex, lambda: h.node.est_gate.counters.rejected_total >= sent["estimate"], 60)
+        # the controller reads both inputs from the CDR bytes: truncated ones are refused by the
+        # reader (at least 9 bytes short: into the last field, a float64)
+        whole = serialize_message(base)
+        pub = h.state_pub if stream == "state" else h.est_pub
+        for i in range(per_class):
+            pub.publish(whole[:4 + i % (len(whole) - 12)])
+            sent[stream] += 1
         gate = h.node.state_gate if stream == "state" else h.node.est_gate
+        _spin_until(h.ex, lambda g=gate, st=stream: g.counters.rejected_total >= sent[st], 60)
         figure(f"hostile_{stream}", gate.counters.rejected_total,
                f"hostile {stream} messages: sent {sent[stream]}, rejected {gate.counters.rejected_total}: "
                f"{gate.counters.rejected}")
@@ -1497,7 +1498,7 @@ def test_the_cdr_readers_find_the_fields_rclpy_serialized() -> None:
     from hypothesis import given, settings
     from hypothesis import strategies as st
 
-    from sccdc_controller.nodes import cdr
+    from sccdc_controller.nodes import cdr, common
     from sccdc_msgs.msg import ConstraintStatus
 
     floats = st.floats(allow_nan=False, width=64)
@@ -1520,12 +1521,21 @@ def test_the_cdr_readers_find_the_fields_rclpy_serialized() -> None:
 
     @settings(max_examples=300, deadline=None)
     @given(frame=st.text(max_size=9), seq=st.integers(0, 2**64 - 1), x=st.lists(floats, max_size=6),
-           noisy=st.booleans(), delta=st.lists(floats, max_size=3))
-    def check(frame: str, seq: int, x: list[float], noisy: bool, delta: list[float]) -> None:
-        msg = PlantState(seq=seq, x=x, x_true=[v + 1.0 for v in x] if noisy else [], delta=delta, u_applied=0.5)
+           noisy=st.booleans(), delta=st.lists(floats, max_size=3), u=floats,
+           stamp=st.tuples(st.integers(-2**31, 2**31 - 1), st.integers(0, 2**32 - 1)))
+    def check(frame: str, seq: int, x: list[float], noisy: bool, delta: list[float], u: float,
+              stamp: tuple[int, int]) -> None:
+        msg = PlantState(seq=seq, x=x, x_true=[v + 1.0 for v in x] if noisy else [], delta=delta, u_applied=u)
         msg.header.frame_id = frame
+        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+        data = serialize_message(msg)
         want = tuple(msg.x_true) if len(msg.x_true) else tuple(msg.x)
-        assert cdr.plant_truth(serialize_message(msg)) == want
+        assert cdr.plant_truth(data) == want
+        # the ESO's and the controller's state input, against rclpy's own reading of the bytes
+        got, ref = common.StateSample(data), deserialize_message(data, PlantState)
+        assert got.header.stamp == ref.header.stamp and got.seq == ref.seq and got.u_applied == ref.u_applied
+        assert (got.x, got.x_true, got.delta) == (tuple(ref.x), tuple(ref.x_true), tuple(ref.delta))
+        assert common.state_fields(got) == common.state_fields(ref)
 
     check()
 

@@ -18,6 +18,9 @@ _U64X2 = struct.Struct("<QQ")
 _U64X2_F64 = struct.Struct("<QQd")
 _CLOCK = struct.Struct("<iI")
 _U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_F64 = struct.Struct("<d")
+_STAMP = struct.Struct("<iII")  # sec, nanosec (unsigned: a Time is built from it), frame_id length
 
 
 class CdrError(ValueError):
@@ -85,6 +88,26 @@ def estimate(data: bytes) -> tuple[int, int, int, tuple[float, ...], tuple[float
     q_next, at = _f64_sequence(data, at)
     q_next_du, _ = _f64_sequence(data, at)
     return stamp_ns, int(seq), int(state_seq), q, xe_hat, q_next, q_next_du
+
+
+def plant_state(data: bytes) -> tuple[int, int, int, tuple[float, ...], tuple[float, ...], tuple[float, ...],
+                                       float]:
+    """``(stamp.sec, stamp.nanosec, seq, x, x_true, delta, u_applied)`` of an ``sccdc_msgs/PlantState``."""
+    _check(data)
+    sec, nsec, length = (int(v) for v in _STAMP.unpack_from(data, 4))
+    if length > len(data):
+        raise CdrError("truncated header")
+    start = _align(16 + length, 8)
+    if start + 8 > len(data):
+        raise CdrError("truncated sequence number")
+    seq = int(_U64.unpack_from(data, start)[0])
+    x, at = _f64_sequence(data, start + 8)
+    x_true, at = _f64_sequence(data, at)
+    delta, at = _f64_sequence(data, at)
+    at = _align(at, 8)
+    if at + 8 > len(data):
+        raise CdrError("truncated u_applied")
+    return sec, nsec, seq, x, x_true, delta, float(_F64.unpack_from(data, at)[0])
 
 
 def plant_truth(data: bytes) -> tuple[float, ...]:

@@ -105,8 +105,8 @@ class ControllerNode(common.StackNode):
                 inputs["state"] = self.create_subscription(JointState, topics.JOINT_STATES, self.on_joint_state,
                                                            common.STACK_QOS)
             else:
-                inputs["state"] = self.create_subscription(PlantState, topics.STATE, self.on_state, qos,
-                                                           event_callbacks=events.get(topics.STATE))
+                inputs["state"] = self.create_subscription(PlantState, topics.STATE, self.on_state_bytes, qos,
+                                                           event_callbacks=events.get(topics.STATE), raw=True)
             inputs["estimate"] = self.create_subscription(EsoEstimate, topics.ESTIMATE, self.on_estimate, qos,
                                                           event_callbacks=events.get(topics.ESTIMATE), raw=True)
         # with the handoff the ESO gates the state's publishers, and no estimate comes by topic
@@ -156,6 +156,15 @@ class ControllerNode(common.StackNode):
     def on_state(self, msg: PlantState) -> None:
         verdict = self.state_gate.check(msg.seq, common.stamp_ns(msg), common.state_fields(msg))
         self._take(verdict, msg, self.state_gate, "state")
+
+    def on_state_bytes(self, data: bytes) -> None:
+        # read from the bytes, as the estimate: no PlantState built per sample (common.StateSample)
+        try:
+            st = common.StateSample(data)
+        except cdr.CdrError as exc:
+            self._take(self.state_gate.reject("length", f"{topics.STATE}: {exc}"), None, self.state_gate, "state")
+            return
+        self.on_state(st)
 
     def on_joint_state(self, msg: JointState) -> None:
         assert self.joint_reader is not None

@@ -74,12 +74,12 @@ class EsoNode(common.StackNode):
                                                       common.STACK_QOS)
         elif handoff is not None and self.cfg.timing.mode == "realtime":
             # the controller subscribes to nothing: its watchdog's QoS events come through us
-            self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state,
+            self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state_bytes,
                                                       common.input_qos(self.cfg, watched=True),
-                                                      event_callbacks=handoff.state_events())
+                                                      event_callbacks=handoff.state_events(), raw=True)
         else:
-            self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state,
-                                                      common.input_qos(self.cfg, watched=False))
+            self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state_bytes,
+                                                      common.input_qos(self.cfg, watched=False), raw=True)
         watched: dict[str, Any] = {}
         # the commands themselves come by call with the handoff (handoff.py), and by topic for a
         # JointState input, whose applied input is our last command through the actuator model.
@@ -131,6 +131,16 @@ class EsoNode(common.StackNode):
 
     def exit_code(self) -> int:
         return 1 if self.sources.check_.episodes or self.cmd_sources.check_.episodes else 0
+
+    def on_state_bytes(self, data: bytes) -> None:
+        # read from the bytes: no PlantState built per sample (common.StateSample)
+        try:
+            st = common.StateSample(data)
+        except cdr.CdrError as exc:
+            self.state_gate.reject("length", f"{topics.STATE}: {exc}")
+            self.get_logger().error(f"rejected {self.state_gate.last_reason}", throttle_duration_sec=1.0)
+            return
+        self.on_state(st)
 
     def on_command_bytes(self, data: bytes) -> None:
         try:
