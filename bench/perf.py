@@ -411,6 +411,9 @@ def main() -> int:
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True, handoff=False),
             # the idle CPUs' share, side by side: the first row with the CPUs halting when idle
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True, extra=NO_PM_QOS),
+            # the recorder's takes' share, side by side: woken per message, as it was until 2026-12-18
+            realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True,
+                     extra=("bag.take_period_s=0",)),
             # the publishers' history as deep as it was until 2026-12-18 (1000; the default is 100)
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True,
                      extra=("realtime.queue_depth=1000",)),
