@@ -8,8 +8,15 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import settings
 
 ROOT = Path(__file__).resolve().parents[1]
+# CI (.ci/run sets CI) draws the same examples for each property test every time, so a clean
+# clone lands or fails on its code, not on its draw; other runs keep exploring, and a case
+# they find goes into its test as an @example (test_hostile.py has one)
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 # Domain ids stay in 1..101: above 101, Fast DDS's ports (7400 + 250 * id + ...) fall into
 # Linux's ephemeral range (32768-60999), where any outgoing socket can take a port a
 # participant needs; three-process runs were seen to stall at start-up on such domains.

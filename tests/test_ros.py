@@ -1347,7 +1347,7 @@ def test_the_recorder_latches_ready_only_once_each_of_its_readers_has_matched_a_
     from std_msgs.msg import Empty
 
     from sccdc_controller.nodes.common import LATCHED_QOS, make_executor
-    from sccdc_controller.nodes.recorder_node import RecorderNode
+    from sccdc_controller.nodes.recorder_node import READY_WARN_S, RecorderNode
     from sccdc_msgs.msg import ConstraintStatus
 
     ros_context(EXAMPLES / "example2.yaml", ["timing.mode:=realtime", f"bag.path:={tmp_path / 'bag'}"])
@@ -1362,13 +1362,14 @@ def test_the_recorder_latches_ready_only_once_each_of_its_readers_has_matched_a_
             (ConstraintStatus, topics.STATUS)]
     pubs = []
     try:
-        for cls, topic in loop:  # one loop topic after another gets its publisher
-            end = time.monotonic() + 0.3
+        for cls, topic in loop:  # one loop topic after another gets its publisher, the last after the warning
+            end = time.monotonic() + (0.3 if topic != topics.STATUS else READY_WARN_S)
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.01)
             assert not ready, f"ready before {topic} had a publisher"
             pubs.append(probe.create_publisher(cls, topic, STACK_QOS))
         _spin_until(ex, lambda: bool(ready))
+        assert rec.ready_told  # it had warned, and looked less often since
         # the reader's side of each match, which a best-effort reader needs to take a sample
         assert all(rec.subs[t].get_publisher_count() >= 1 for _, t in loop)
     finally:

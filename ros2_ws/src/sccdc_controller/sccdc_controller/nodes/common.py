@@ -283,8 +283,8 @@ class StateSample:
 
     It holds what the nodes read of one, under the message's names (``header.stamp``,
     ``seq``, ``x``, ``x_true``, ``delta``, ``u_applied``), and none of rosidl's checking
-    setters: a subscription that built the PlantState took 19 us a sample on the
-    project's VM, on the state-to-command path; this takes 5. Raises
+    setters: a subscription that built the PlantState took 14-19 us a sample on the
+    project's VM, on the state-to-command path; this takes 3.5. Raises
     :class:`~.cdr.CdrError` on bytes of another layout.
     """
 
@@ -377,8 +377,8 @@ class MatchGate:
 
     A publisher's count is the writer's side of each match, and a reader drops what comes
     from a writer it has not matched yet (Fast DDS): in real time, where the recorder is
-    best effort, it lost the first 9-18 samples of about one three-process run in four at
-    200 Hz, every writer counting it matched. So the node that starts the loop
+    best effort, it lost the first 1-18 samples of 6 three-process runs in 20 at 200 Hz,
+    every writer counting it matched. So the node that starts the loop
     (``recorder_ready``, the plant) also waits for the recorder to say that each of its
     readers has matched its publisher (:data:`~.topics.RECORDER_READY`, latched).
     """

@@ -66,8 +66,9 @@ AUDIT_EVERY_S = 0.02
 TAKE_MARGIN_NS = 1_000_000
 #: how often the recorder looks whether each of its readers has matched a publisher, until all have (s)
 READY_CHECK_S = 0.005
-#: how long until it says which have not
+#: how long until it says which have not, and looks less often from then on (s)
 READY_WARN_S = 2.0
+READY_SLOW_S = 0.1
 #: real time: silence after the run's expected end that ends a recording whose last samples were lost
 QUIET_S = 2.0
 
@@ -182,6 +183,9 @@ class RecorderNode(common.StackNode):
                 self.ready_told = True
                 self.get_logger().warning(f"not ready after {READY_WARN_S:g} s: readers without their publisher: "
                                           + ", ".join(short) + "; the plant waits for this recorder")
+                # a publisher that never comes (a robot without plant/state) costs a look each 0.1 s
+                self.destroy_timer(self.ready_timer)
+                self.ready_timer = self.create_timer(READY_SLOW_S, self.check_ready)
             return
         self.ready_timer.cancel()
         self.ready_pub.publish(Empty())
