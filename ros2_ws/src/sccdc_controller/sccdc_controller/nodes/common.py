@@ -295,6 +295,16 @@ class StateSample:
         self.header = _Header(Time(sec=sec, nanosec=nanosec))
 
 
+def read_state(node: Node, gate: InputGate, data: bytes) -> StateSample | None:
+    """The plant/state sample in ``data``; None for bytes of another layout, counted ("length") and logged."""
+    try:
+        return StateSample(data)
+    except cdr.CdrError as exc:
+        gate.reject("length", f"{topics.STATE}: {exc}")
+        node.get_logger().error(f"rejected {gate.last_reason}", throttle_duration_sec=1.0)
+        return None
+
+
 def state_fields(msg: Any) -> dict[str, tuple[float, ...]]:
     return {"x": tuple(msg.x), "x_true": tuple(msg.x_true), "delta": tuple(msg.delta), "u": (msg.u_applied,)}
 

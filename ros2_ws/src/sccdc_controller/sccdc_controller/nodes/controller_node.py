@@ -159,12 +159,9 @@ class ControllerNode(common.StackNode):
 
     def on_state_bytes(self, data: bytes) -> None:
         # read from the bytes, as the estimate: no PlantState built per sample (common.StateSample)
-        try:
-            st = common.StateSample(data)
-        except cdr.CdrError as exc:
-            self._take(self.state_gate.reject("length", f"{topics.STATE}: {exc}"), None, self.state_gate, "state")
-            return
-        self.on_state(st)
+        st = common.read_state(self, self.state_gate, data)
+        if st is not None:
+            self.on_state(st)
 
     def on_joint_state(self, msg: JointState) -> None:
         assert self.joint_reader is not None

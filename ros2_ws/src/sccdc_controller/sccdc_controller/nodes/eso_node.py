@@ -134,13 +134,9 @@ class EsoNode(common.StackNode):
 
     def on_state_bytes(self, data: bytes) -> None:
         # read from the bytes: no PlantState built per sample (common.StateSample)
-        try:
-            st = common.StateSample(data)
-        except cdr.CdrError as exc:
-            self.state_gate.reject("length", f"{topics.STATE}: {exc}")
-            self.get_logger().error(f"rejected {self.state_gate.last_reason}", throttle_duration_sec=1.0)
-            return
-        self.on_state(st)
+        st = common.read_state(self, self.state_gate, data)
+        if st is not None:
+            self.on_state(st)
 
     def on_command_bytes(self, data: bytes) -> None:
         try:
