@@ -283,8 +283,8 @@ class StateSample:
 
     It holds what the nodes read of one, under the message's names (``header.stamp``,
     ``seq``, ``x``, ``x_true``, ``delta``, ``u_applied``), and none of rosidl's checking
-    setters: a subscription that built the PlantState took 14-19 us a sample on the
-    project's VM, on the state-to-command path; this takes 3.5. Raises
+    setters: building the PlantState took about 11 us a sample on the project's VM, on the
+    state-to-command path; this takes 3.4 (``bench/state_read.py``). Raises
     :class:`~.cdr.CdrError` on bytes of another layout.
     """
 
