@@ -1477,10 +1477,10 @@ def test_a_tapped_publisher_hands_the_recorder_of_its_process_the_bytes_a_subscr
     ros_context(EXAMPLES / "example1.yaml", [])
     node = rclpy.create_node("tapped")
     tap = common.Tap(["recorder", "plant"])
-    assert tap.topics == {topics.STATE, topics.CLOCK}  # the plant's: the ESO and controller publish elsewhere
+    assert tap.recorded == {topics.STATE, topics.CLOCK}  # the plant's: the ESO and controller publish elsewhere
     by_call: list[tuple[str, bytes]] = []
     by_dds: list[bytes] = []
-    tap.sink = lambda topic, data: by_call.append((topic, data))
+    tap.add_reader(topics.STATE, lambda data: by_call.append((topics.STATE, data)))
     pub = common.TappedPublisher(node.create_publisher(PlantState, topics.STATE, STACK_QOS), tap, topics.STATE)
     node.create_subscription(PlantState, topics.STATE, by_dds.append, STACK_QOS, raw=True)
     ex = common.make_executor("single")
@@ -1493,6 +1493,79 @@ def test_a_tapped_publisher_hands_the_recorder_of_its_process_the_bytes_a_subscr
     assert by_call == [(topics.STATE, by_dds[0])]
     assert deserialize_message(by_dds[0], PlantState) == msg
     node.destroy_node()
+
+
+@pytest.mark.parametrize(("nodes", "sets", "by_call"), [
+    (["plant", "eso", "controller"], [], {topics.STATE, topics.COMMAND}),
+    (["recorder", "plant", "eso", "controller"], [], {topics.STATE, topics.COMMAND}),
+    # real time: the controller's watchdog takes the state's deadline and liveliness events
+    (["plant", "eso", "controller"], ["timing.mode=realtime"], set()),
+    (["plant", "eso", "controller"], ["compose.handoff=false"], set()),
+    # the supervisor's check of a sample must come before the plant's next step
+    (["plant", "eso", "controller"], ["supervisor.enabled=true"], set()),
+    # the plant apart (a robot's control process): only DDS reaches it
+    (["eso", "controller"], [], set()),
+    (["plant", "eso", "controller"], ["interface.command=float64_multi_array"], {topics.STATE}),
+])
+def test_a_tap_hands_state_and_command_by_call_only_in_lockstep_between_the_loops_nodes_of_one_process(
+        nodes: list[str], sets: list[str], by_call: set[str]) -> None:
+    from sccdc_controller.nodes import common
+
+    cfg = cfgmod.load(EXAMPLES / "example1.yaml", ["compose.handoff=true", *sets])
+    tap = common.Tap(nodes)
+    assert {t for t in (topics.STATE, topics.COMMAND, topics.ESTIMATE, topics.CLOCK, topics.STATUS)
+            if tap.by_call(t, cfg)} == by_call
+
+
+def test_a_composed_lockstep_loop_takes_state_and_command_by_call_without_recursing_and_equals_offline(
+        ros_context: Callable[[Path, list[str]], None]) -> None:
+    from plant_sim.plant_node import PlantSimNode
+    from sccdc_controller.nodes import common
+    from sccdc_controller.nodes.controller_node import ControllerNode
+    from sccdc_controller.nodes.eso_node import EsoNode
+    from sccdc_controller.nodes.handoff import Handoff
+
+    duration_s = 0.003
+    ros_context(EXAMPLES / "example1.yaml", ["compose.handoff:=true", "lockstep.recorder:=false",
+                                             f"duration_s:={duration_s}"])
+    tap, link = common.Tap(["eso", "controller", "plant"]), Handoff()
+    eso, controller = EsoNode(handoff=link, tap=tap), ControllerNode(handoff=link, tap=tap)
+    plant = PlantSimNode(tap=tap)
+    nodes = (eso, controller, plant)
+    ex = common.make_executor("events")
+    try:
+        subscribed = {sub.topic_name for node in nodes for sub in node.subscriptions}
+        assert not subscribed & {"/plant/state", "/controller/command"}, subscribed
+        publishing = [False]
+        inside: list[int] = []
+        publish_sample, on_command = plant.publish_sample, plant.on_command
+
+        def watched_publish() -> Any:
+            publishing[0] = True
+            try:
+                return publish_sample()
+            finally:
+                publishing[0] = False
+
+        def watched_command(data: Any) -> None:
+            if publishing[0]:
+                inside.append(plant.plant.k)
+            on_command(data)
+
+        plant.publish_sample = watched_publish  # type: ignore[method-assign]
+        plant.tap.readers[topics.COMMAND][0].call = watched_command  # type: ignore[union-attr]
+        for node in nodes:
+            ex.add_node(node)
+        _spin_until(ex, lambda: plant.done)
+        assert inside == []  # each command taken after its sample's call returned: no recursion
+        cfg = cfgmod.load(EXAMPLES / "example1.yaml", [f"duration_s={duration_s}"])
+        offline = simulate(build_loop(cfg, cfg.controller.law))
+        assert plant.plant.k == offline.x.shape[0] - 1
+        np.testing.assert_array_equal(np.asarray(plant.plant.x), offline.x[-1])
+    finally:
+        ex.shutdown()
+        for node in nodes:
+            node.destroy_node()
 
 
 def test_the_cdr_readers_find_the_fields_rclpy_serialized() -> None:

@@ -83,9 +83,16 @@ class PlantSimNode(common.StackNode):
         if not self.realtime:
             expected.append(common.Readers(self.clock_pub, 0))
         self.match = common.MatchGate(self, cfg, expected, recorder_ready=True)
-        callback = self.on_command_rt if self.realtime else self.on_command
-        self.cmd_sub = self.create_subscription(self.command_source.msg_type, self.command_source.topic, callback,
-                                                common.STACK_QOS, raw=self.command_source.raw)
+        self.cmd_sub: Any
+        if self.tap is not None and self.tap.by_call(topics.COMMAND, cfg):
+            # handed each command's bytes by the controller beside us (common.Tap), taken once its
+            # call has returned: the command publishes the next sample, which would recurse
+            self.tap.add_reader(topics.COMMAND, common.CallSoon(self, self.on_command))
+            self.cmd_sub = common.GraphWatch(self, topics.COMMAND)
+        else:
+            callback = self.on_command_rt if self.realtime else self.on_command
+            self.cmd_sub = self.create_subscription(self.command_source.msg_type, self.command_source.topic,
+                                                    callback, common.STACK_QOS, raw=self.command_source.raw)
         self.sources = common.SourceGate(self, cfg, {"command": self.cmd_sub})
         self.trusted_snapshot = self.cmd_gate.snapshot()
         self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)

@@ -255,7 +255,9 @@ SCHEMA: tuple[Param, ...] = (
     Param(name="compose.handoff", kind="bool", default=False, read_only=True,
           description="the ESO and the controller share a process, and the controller is handed each sample and "
                       "its estimate by call instead of by topic (sccdc run sets it where they share one; sccdc run "
-                      "--handoff topic keeps the topics); the plant then expects one stack reader of its state"),
+                      "--handoff topic keeps the topics); the plant then expects one stack reader of its state. "
+                      "With the plant in that process too, in lockstep and without a supervisor, the ESO takes "
+                      "the plant's state and the plant the controller's command by call as well"),
     Param(name="lockstep.retry_s", kind="double", lo=1e-3, hi=60.0, default=0.5,
           description="wall time without a command before the plant re-sends its state [s]"),
     Param(name="lockstep.wait", kind="bool", default=True,

@@ -14,6 +14,7 @@ parser would take a duplicate key last-wins and expand an alias bomb.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import gc
 import math
@@ -323,36 +324,68 @@ class LoopPublisher(Protocol):
 #: the per-cycle topics a :class:`Tap` hands over, by the node that publishes each
 _TAP_PUBLISHERS = ((topics.STATE, "plant"), (topics.CLOCK, "plant"), (topics.ESTIMATE, "eso"),
                    (topics.COMMAND, "controller"), (topics.STATUS, "controller"))
+#: the loop's topics a stack node takes by call from a publisher beside it: (publisher, reader)
+_CALL_READERS = {topics.STATE: ("plant", "eso"), topics.COMMAND: ("controller", "plant")}
 
 
 class Tap:
-    """The recorder of this process, handed the bytes of the loop's messages published here.
+    """The loop's messages published in this process, handed as bytes to their readers here.
 
-    In one process with the recorder (``sccdc run --composed``), a subscription of the
-    recorder's to a topic published beside it costs each message a send, a wake of a
-    receive thread and an executor dispatch: five per cycle, on the loop's one thread. The
-    recorder subscribes instead only to the topics published elsewhere (and to
-    diagnostics and stops), and each loop message published here is serialized once
-    (:func:`.cdr.encode`, the wire's bytes), published as those bytes, and handed to the
-    recorder as the same bytes. The bag is the same; the
-    recorder's publisher audit counts those topics in the ROS graph, so a foreign publisher
-    is still reported (its messages are not recorded: they never reach this process's
-    recorder).
+    A subscription to a topic published in the same process costs each message a send, a
+    wake of a receive thread and an executor dispatch, on the loop's one thread. So each
+    loop message published here is serialized once (:func:`.cdr.encode`, the wire's
+    bytes), published as those bytes for readers elsewhere, and handed as the same bytes
+    to the readers of this process, in the order they registered (:meth:`add_reader`):
+
+    - the recorder (``sccdc run --composed``), registered first, for every loop topic
+      published here (:attr:`recorded`). It subscribes only to the topics published
+      elsewhere (and to diagnostics and stops). The bag is the same; its publisher audit
+      counts those topics in the ROS graph, so a foreign publisher is still reported (its
+      messages are not recorded: they never reach this process's recorder);
+    - in lockstep, where ``compose.handoff`` is on and no supervisor runs, the stack's own
+      readers (:meth:`by_call`): the ESO takes ``plant/state`` from the plant, the plant takes
+      ``controller/command`` from the controller. Those two deliveries were the composed
+      loop's last DDS hops. The reader subscribes to nothing then; its publisher gate counts
+      the topic's publishers in the graph (:class:`GraphWatch`), so a second source still
+      sends the node to its safe command, and the forged messages never reach it at all.
+      The plant takes a command after the call that published it has returned
+      (:class:`CallSoon`): it publishes its next sample on the command, which would recurse.
     """
 
     def __init__(self, nodes: Sequence[str]) -> None:
-        here = set(nodes)
-        self.topics = frozenset(t for t, n in _TAP_PUBLISHERS if n in here) if "recorder" in here else frozenset()
-        self.sink: Callable[[str, bytes], None] | None = None
+        self.here = frozenset(nodes)
+        #: the topics published here that the recorder here is handed
+        self.recorded = frozenset(t for t, n in _TAP_PUBLISHERS if n in self.here) if "recorder" in self.here \
+            else frozenset()
+        #: each topic's readers here, by call, in order (the publisher holds the same list)
+        self.readers: dict[str, list[Callable[[bytes], None]]] = {t: [] for t, _ in _TAP_PUBLISHERS}
+
+    def by_call(self, topic: str, cfg: cfgmod.Config) -> bool:
+        """Whether the stack's reader of ``topic`` takes it by call from its publisher beside it."""
+        pair = _CALL_READERS.get(topic)
+        if pair is None or not set(pair) <= self.here or not cfg.params["compose.handoff"] \
+                or cfg.timing.mode != "lockstep" or cfg.supervisor.enabled:
+            # real time: the controller's watchdog takes the state's deadline and liveliness
+            # events. A supervisor: by topic, the one executor takes its check of a sample
+            # (queued with the ESO's) before the command that moves the plant on; a command
+            # by call would let the plant run ahead of the stop
+            return False
+        return cfg.interface.state == "sccdc" if topic == topics.STATE else cfg.interface.command == "sccdc"
+
+    def taps(self, topic: str, cfg: cfgmod.Config) -> bool:
+        """Whether a publisher of ``topic`` here hands its messages over (:class:`TappedPublisher`)."""
+        return topic in self.recorded or self.by_call(topic, cfg)
+
+    def add_reader(self, topic: str, read: Callable[[bytes], None]) -> None:
+        self.readers[topic].append(read)
 
 
 class TappedPublisher:
-    """A publisher of a :class:`Tap`'s topic: one serialization for DDS and the recorder."""
+    """A publisher of a :class:`Tap`'s topic: one serialization for DDS and the readers here."""
 
     def __init__(self, pub: Publisher, tap: Tap, topic: str) -> None:
         self.pub = pub
-        self.tap = tap
-        self.topic = topic
+        self.readers = tap.readers[topic]
 
     @property
     def topic_name(self) -> str:
@@ -361,13 +394,36 @@ class TappedPublisher:
     def publish(self, msg: Any) -> None:
         data = cdr.encode(msg)
         self.pub.publish(data)
-        sink = self.tap.sink
-        if sink is not None:
-            sink(self.topic, data)
+        for read in self.readers:
+            read(data)
 
     def get_subscription_count(self) -> int:
-        # the recorder's reader, by call, counts as the match it replaces
-        return self.pub.get_subscription_count() + (self.tap.sink is not None)
+        # each reader by call counts as the match it replaces
+        return self.pub.get_subscription_count() + len(self.readers)
+
+
+class CallSoon:
+    """``call(data)`` from the executor, soon after: a reader by call that must not act inside the publisher's call.
+
+    A timer reset per call (5-7 µs a hop, ``bench/timer_hop.py``): rclpy's guard conditions
+    would be the usual tool, but its EventsExecutor refuses them.
+    """
+
+    def __init__(self, node: Node, call: Callable[[bytes], None]) -> None:
+        self.call = call
+        self.queue: collections.deque[bytes] = collections.deque()
+        self.timer = node.create_timer(1e-9, self._run)
+        self.timer.cancel()
+
+    def __call__(self, data: bytes) -> None:
+        self.queue.append(data)
+        self.timer.reset()
+
+    def _run(self) -> None:
+        self.timer.cancel()
+        queue = self.queue
+        while queue:
+            self.call(queue.popleft())
 
 
 class Readers(NamedTuple):
@@ -445,7 +501,11 @@ class GraphWatch:
         self.topic_name = node.resolve_topic_name(topic)
 
     def get_publisher_count(self) -> int:
-        return self.node.count_publishers(self.topic_name)
+        # rcl's count without rclpy's expansion and validation of the name at every call
+        # (0.6 against 4.5 µs on the project's VM): the name was resolved once, above
+        handle = self.node.handle
+        with handle:
+            return int(handle.get_count_publishers(self.topic_name))
 
 
 class SourceGate:
@@ -491,10 +551,10 @@ class StackNode(Node):
         self.add_post_set_parameters_callback(self._post_set)
 
     def loop_publisher(self, msg_type: Any, topic: str, qos: QoSProfile) -> LoopPublisher:
-        """A publisher of ``topic``, whose messages the recorder of this process is also handed (:class:`Tap`)."""
+        """A publisher of ``topic``, whose messages its readers in this process are handed (:class:`Tap`)."""
         pub = self.create_publisher(msg_type, topic, qos)
         tap = self.tap
-        return pub if tap is None or topic not in tap.topics else TappedPublisher(pub, tap, topic)
+        return pub if tap is None or not tap.taps(topic, self.cfg) else TappedPublisher(pub, tap, topic)
 
     # -- hooks ------------------------------------------------------------------------------
     finished = False

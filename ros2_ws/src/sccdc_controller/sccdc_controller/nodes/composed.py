@@ -53,7 +53,7 @@ def main(args: list[str] | None = None) -> int:
         print(f"composed: --nodes {opts.nodes!r}: expected distinct names of {', '.join(NODES)}", file=sys.stderr,
               flush=True)
         return 2
-    tap = Tap(chosen)  # the loop's messages published here go to the recorder here by call
+    tap = Tap(chosen)  # the loop's messages published here go to their readers here by call
     link = Handoff() if {"eso", "controller"} <= set(chosen) else None  # used where compose.handoff says so
     classes: dict[str, Callable[[], StackNode]] = {
         "recorder": lambda: RecorderNode(tap=tap), "eso": lambda: EsoNode(handoff=link, tap=tap),

@@ -68,10 +68,15 @@ class EsoNode(common.StackNode):
         self.pub = self.loop_publisher(EsoEstimate, topics.ESTIMATE, common.watched_qos(self.cfg))
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.stream_qos(self.cfg))
         self.joint_reader: JointStateReader | None = None
+        self.state_sub: Any
         if self.cfg.interface.state == "joint_state":
             self.joint_reader = JointStateReader(self.cfg)
             self.state_sub = self.create_subscription(JointState, topics.JOINT_STATES, self.on_joint_state,
                                                       common.STACK_QOS)
+        elif self.tap is not None and self.tap.by_call(topics.STATE, self.cfg):
+            # handed each sample's bytes by the plant beside us (common.Tap); the graph counts its publishers
+            self.tap.add_reader(topics.STATE, self.on_state_bytes)
+            self.state_sub = common.GraphWatch(self, topics.STATE)
         elif handoff is not None and self.cfg.timing.mode == "realtime":
             # the controller subscribes to nothing: its watchdog's QoS events come through us
             self.state_sub = self.create_subscription(PlantState, topics.STATE, self.on_state_bytes,

@@ -9,7 +9,8 @@ deliveries with calls:
 - the ESO hands each sample and its observer state ``q`` to the controller, which answers
   at once, inside the ESO's callback; the estimate message is built and published
   afterwards, for the recorder and any other reader, so the state-to-command path holds
-  one DDS hop in, one out, and no message built on the way but the command;
+  one DDS hop in, one out, and no message built on the way but the command (none at all
+  with the plant in the process too, in lockstep: :class:`.common.Tap`);
 - the controller hands each command it sends to the ESO's command watch.
 
 What guards the loop stays on that path: the ESO's input and publisher gates run on the

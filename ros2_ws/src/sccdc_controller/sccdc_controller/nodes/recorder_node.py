@@ -29,6 +29,7 @@ soon gives states the input gates refuse, and the loop would wait for answers fo
 from __future__ import annotations
 
 import bisect
+import functools
 import json
 import sys
 import time
@@ -124,7 +125,7 @@ class RecorderNode(common.StackNode):
         # (nor does it serve parameters or log: the recorder does)
         self.intake = Node("recorder_intake", namespace=self.get_namespace(), start_parameter_services=False,
                            enable_rosout=False) if take_s > 0 else None
-        tapped = self.tap.topics if self.tap is not None else frozenset()
+        tapped = self.tap.recorded if self.tap is not None else frozenset()
         for topic in self.recorded:
             if topic in tapped:  # handed over by its publisher in this process (common.Tap)
                 self.subs[topic] = common.GraphWatch(self, topic)
@@ -142,7 +143,9 @@ class RecorderNode(common.StackNode):
         if self.intake is not None:
             self.create_timer(take_s, self.take)
         if self.tap is not None:
-            self.tap.sink = self._arrived
+            # built first (nodes/composed.py), so each sample is recorded before the loop's readers here act on it
+            for topic in tapped:
+                self.tap.add_reader(topic, functools.partial(self._arrived, topic))
         self.names = {t: sub.topic_name for t, sub in self.subs.items()}  # resolved: namespace and remaps
         self.qos_cache: dict[str, list[Qos]] = {}
         self.create_timer(1.0, self.refresh_qos)
