@@ -1481,7 +1481,7 @@ def test_a_tapped_publisher_hands_the_recorder_of_its_process_the_bytes_a_subscr
     by_call: list[tuple[str, bytes]] = []
     by_dds: list[bytes] = []
     tap.add_reader(topics.STATE, lambda data: by_call.append((topics.STATE, data)))
-    pub = common.TappedPublisher(node.create_publisher(PlantState, topics.STATE, STACK_QOS), tap, topics.STATE)
+    pub = common.TappedPublisher(node.create_publisher(PlantState, topics.STATE, STACK_QOS), tap.readers[topics.STATE])
     node.create_subscription(PlantState, topics.STATE, by_dds.append, STACK_QOS, raw=True)
     ex = common.make_executor("single")
     ex.add_node(node)
@@ -1566,6 +1566,41 @@ def test_a_composed_lockstep_loop_takes_state_and_command_by_call_without_recurs
         ex.shutdown()
         for node in nodes:
             node.destroy_node()
+
+
+def test_the_nodes_light_messages_go_on_the_wire_as_the_rosidl_messages_of_the_same_fields() -> None:
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    from sccdc_controller.nodes import cdr, common
+    from sccdc_msgs.msg import ConstraintStatus
+
+    stamp = Time(sec=12, nanosec=345_678_901)
+    cases = [
+        (common.StateOut(stamp, 7, (0.5, -1.0), (), (0.0, 2.0), 0.25),
+         PlantState(seq=7, x=[0.5, -1.0], x_true=[], delta=[0.0, 2.0], u_applied=0.25)),
+        (common.StateOut(stamp, 8, (0.5, -1.0, 3.0), (0.4, -1.1, 2.9), (), -3.5),
+         PlantState(seq=8, x=[0.5, -1.0, 3.0], x_true=[0.4, -1.1, 2.9], delta=[], u_applied=-3.5)),
+        (common.EstimateOut(stamp, 3, 9, (0.1, 0.2, 0.3, 0.4), (0.2, 0.4), (0.1, 0.2, 0.3, 0.4), (0.0, 0.0, 0.0, 1e-5)),
+         EsoEstimate(seq=3, state_seq=9, q=[0.1, 0.2, 0.3, 0.4], xe_hat=[0.2, 0.4], q_next=[0.1, 0.2, 0.3, 0.4],
+                     q_next_du=[0.0, 0.0, 0.0, 1e-5])),
+        (common.CommandOut(stamp, 4, 9, -12.5), ControlCommand(seq=4, state_seq=9, u=-12.5)),
+        (common.StatusOut(stamp, 4, 9, "sccdc", 1.5, (0.1, -0.2), (), (0.3, 0.4), 0.02, True, False, ""),
+         ConstraintStatus(seq=4, state_seq=9, controller="sccdc", u=1.5, z=[0.1, -0.2], barrier=[], margin=[0.3, 0.4],
+                          blf=0.02, feasible=True, violation=False, failure="")),
+        (common.StatusOut(stamp, 5, 10, "safe-hold", math.nan, (), (0.5,), (0.1,), 0.0, False, True, "a failure, é"),
+         ConstraintStatus(seq=5, state_seq=10, controller="safe-hold", u=math.nan, z=[], barrier=[0.5], margin=[0.1],
+                          blf=0.0, feasible=False, violation=True, failure="a failure, é")),
+    ]
+    for light, ros in cases:
+        ros.header.stamp = stamp
+        data = cdr.encode(light)
+        assert data == cdr.encode(ros), type(ros).__name__
+        back = deserialize_message(data, type(ros))
+        for name in ros.get_fields_and_field_types():  # NaN != NaN: compared as bytes of the reader's values
+            assert repr(getattr(back, name)) == repr(getattr(ros, name)), (type(ros).__name__, name)
+    clock = cdr.encode(common.ClockOut(stamp))
+    assert clock == cdr.encode(Clock(clock=stamp)) and deserialize_message(clock, Clock).clock == stamp
 
 
 def test_the_cdr_readers_find_the_fields_rclpy_serialized() -> None:

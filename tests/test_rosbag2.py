@@ -9,7 +9,7 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pytest
@@ -123,6 +123,37 @@ def test_every_message_decodes_with_foxglove_readers_from_the_listing(which: str
                 if channel.topic == "/joint_states":
                     assert list(msg.name) == ["hinge"] and len(msg.position) == 1
     assert counts == {t: e["count"] for t, e in bags.info(bag)["topics"].items() if e["count"]}
+
+
+def test_the_recorders_fast_mcap_writes_leave_the_bytes_rosbags_own_writer_writes(tmp_path: Path) -> None:
+    """Our ``write`` overrides (one pack a record, no search of the connection list) against rosbags' own."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.storage_mcap import McapWriter
+
+    from sccdc_controller import bagwriter
+
+    class Reference(bagwriter._McapStorage):
+        write = McapWriter.write
+
+    class ReferenceSplit(bagwriter._SplitWriter):
+        STORAGE_PLUGINS: ClassVar[dict[Any, Any]] = {StoragePlugin.MCAP: Reference}
+        write = Writer.write
+
+    rng = np.random.default_rng(3)
+    # enough bytes for several chunks (rosbags closes one past 1 MiB), stamps out of order
+    messages = [(int(rng.integers(2)), int(rng.integers(0, 10**12)), rng.bytes(int(rng.integers(4, 2000))))
+                for _ in range(3000)]
+    files = []
+    for name, cls in (("ours", bagwriter._SplitWriter), ("rosbags", ReferenceSplit)):
+        writer = cls(tmp_path / name / "bag", version=bagwriter.VERSION, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        conns = [writer.add_connection(f"/t{i}", "std_msgs/msg/String", msgdef="string data",
+                                       rihs01="RIHS01_" + "0" * 64) for i in range(2)]
+        for i, ts, data in messages:
+            writer.write(conns[i], ts, data)
+        writer.close()
+        files.append((tmp_path / name / "bag" / "bag.mcap").read_bytes())  # one name: the listing inside holds it
+    assert len(files[0]) > 2 * 2**20 and files[0] == files[1]
 
 
 def test_sqlite3_bags_keep_qos_hashes_and_metadata_in_their_tables(tmp_path: Path) -> None:

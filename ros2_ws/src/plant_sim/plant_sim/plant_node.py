@@ -106,7 +106,7 @@ class PlantSimNode(common.StackNode):
             self.last_cmd_wall = time.monotonic()
             self.timed_out = False
             self.cmd_timeout_s = cfg.watchdog.deadline_s
-            self.offer: PlantState | None = None
+            self.offer: common.StateOut | None = None
             self.offer_every = max(1, int(cfg.watchdog.deadline_periods // 2))
             self.ticks_unanswered = 0
             self.timer = self.create_timer(self.dt_s, self.on_realtime_tick)
@@ -124,28 +124,22 @@ class PlantSimNode(common.StackNode):
         """One time base per run: sim time in lockstep, the wall clock in real time."""
         return common.stamp_of_ns(self.now_ns()) if self.realtime else common.stamp(t_s)
 
-    def publish_sample(self) -> PlantState:
+    def publish_sample(self) -> common.StateOut:
         p = self.plant
         k = p.k
         t = k * self.dt_s
-        st = self.stamp_now(t)
-        msg = PlantState()
         # real time: stamped with the wall clock when sampled, as a hardware driver does, so
         # the controller's watchdog can tell a late sample from a fresh one
-        msg.header.stamp = st
-        msg.seq = k
-        msg.x = list(p.x)
-        if p.noise.active:
-            msg.x_true = list(p.x_true)
-        msg.delta = list(p.disturbance())
-        msg.u_applied = p.u_applied
+        st = self.stamp_now(t)
+        msg = common.StateOut(st, k, tuple(p.x), tuple(p.x_true) if p.noise.active else (), tuple(p.disturbance()),
+                              float(p.u_applied))
         self.state_pub.publish(msg)
         if self.joints is not None:
             self.joints.publish(st)
         if not self.realtime:
             # after the sample, which the loop waits for: a publish costs each reader a send, and
             # topics carry no order between them (nothing here runs on sim time)
-            self.clock_pub.publish(Clock(clock=st))
+            self.clock_pub.publish(common.ClockOut(st))
         if k % self.cfg.diagnostics.every == 0:
             self.publish_diagnostics(st)
         return msg

@@ -24,13 +24,14 @@ from __future__ import annotations
 import json
 import os
 import re
+import struct
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
 from typing import Any, Literal
 
-from rosbags.interfaces import Qos
+from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, write_string
@@ -156,7 +157,31 @@ def _fix_text(metadata: str) -> str:
 # ------------------------------------------------------------------------------------
 # one split
 # ------------------------------------------------------------------------------------
+#: an MCAP Message record's head: opcode 0x05, record length, channel, sequence, log and publish time
+_MCAP_MESSAGE = struct.Struct("<BQHIQQ")
+
+
 class _McapStorage(McapWriter):
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        """rosbags' ``McapWriter.write``, its bytes, in one pack.
+
+        rosbags builds each record in a BytesIO of its own, five writes of ``to_bytes``: the
+        recorder's next cost in a composed loop, five messages a cycle.
+        """
+        chunk = self.chunk
+        self.message_start_time = min(self.message_start_time, timestamp)
+        self.message_end_time = max(self.message_end_time, timestamp)
+        chunk.message_start_time = min(chunk.message_start_time, timestamp)
+        chunk.message_end_time = max(chunk.message_end_time, timestamp)
+        cid = connection.id
+        self.channel_stats[cid] += 1
+        bio = chunk.bio
+        chunk.msgs[cid].append((timestamp, bio.tell()))
+        bio.write(_MCAP_MESSAGE.pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp))
+        bio.write(data)
+        if bio.tell() > 2**20:
+            self.close_chunk()
+
     def add_connection(self, connection: Any, offered_qos_profiles: str) -> None:
         # rosbags' channel, with the metadata keys rosbag2's mcap plugin writes
         meta = BytesIO()
@@ -181,6 +206,18 @@ class _SqliteStorage(Sqlite3Writer):
 class _SplitWriter(Writer):
     STORAGE_PLUGINS: Mapping[StoragePlugin, Any] = {
         StoragePlugin.SQLITE3: _SqliteStorage, StoragePlugin.MCAP: _McapStorage}
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        """rosbags' ``Writer.write`` without its search of the connection list.
+
+        That check compares the connection with each of the split's, a dataclass compared
+        field by field, for every message. :class:`Recording` writes only connections it
+        added to this writer; no compression is set here (:meth:`Recording._open`).
+        """
+        self.storage.write(connection, timestamp, data)  # type: ignore[union-attr]
+        self.counts[connection.id] += 1
+        self.min_timestamp = min(self.min_timestamp, timestamp)
+        self.max_timestamp = max(self.max_timestamp, timestamp)
 
     def close(self) -> None:
         super().close()

@@ -240,8 +240,12 @@ def _layout(kinds: tuple[str, ...], lengths: tuple[int, ...]) -> struct.Struct:
 
 def encode(msg: Any) -> bytes:
     """The CDR bytes of one of the loop's messages (PlantState, EsoEstimate, ControlCommand,
-    ConstraintStatus, rosgraph_msgs/Clock), as a subscription of it receives them."""
-    name = type(msg).__name__
+    ConstraintStatus, rosgraph_msgs/Clock), as a subscription of it receives them.
+
+    ``msg``: the rosidl message, or any object with its fields and ``KIND``, its type's name
+    (the nodes' ``common.StateOut`` and the like).
+    """
+    name = getattr(msg, "KIND", None) or type(msg).__name__  # a node's light message, or rosidl's
     if name == "Clock":
         return _CLOCK_OUT.pack(_ENCAPSULATION, msg.clock.sec, msg.clock.nanosec)
     kinds = _FIELDS.get(name)

@@ -296,6 +296,73 @@ class StateSample:
         self.header = _Header(Time(sec=sec, nanosec=nanosec))
 
 
+class OutHeader:
+    """The ``header`` of a loop message this process publishes: its stamp; the frame is empty, as in every one."""
+
+    __slots__ = ("stamp",)
+    frame_id = ""
+
+    def __init__(self, stamp: Time) -> None:
+        self.stamp = stamp
+
+
+# The loop's messages as the nodes publish them: the fields of the rosidl message, under its
+# names, for :func:`.cdr.encode` (by ``KIND``) and for whoever the node hands them to, and
+# none of rosidl's checking setters. A ConstraintStatus, an EsoEstimate, a PlantState and a
+# ControlCommand took 5.7, 6.5, 4.9 and 2.6 us to build a cycle on the project's VM; the
+# bytes on the wire are the same (tests/test_ros.py checks them with rclpy's reader).
+class StateOut:
+    KIND = "PlantState"
+    __slots__ = ("delta", "header", "seq", "u_applied", "x", "x_true")
+
+    def __init__(self, stamp: Time, seq: int, x: Sequence[float], x_true: Sequence[float], delta: Sequence[float],
+                 u_applied: float) -> None:
+        self.header = OutHeader(stamp)
+        self.seq, self.x, self.x_true, self.delta, self.u_applied = seq, x, x_true, delta, u_applied
+
+
+class EstimateOut:
+    KIND = "EsoEstimate"
+    __slots__ = ("header", "q", "q_next", "q_next_du", "seq", "state_seq", "xe_hat")
+
+    def __init__(self, stamp: Time, seq: int, state_seq: int, q: Sequence[float], xe_hat: Sequence[float],
+                 q_next: Sequence[float], q_next_du: Sequence[float]) -> None:
+        self.header = OutHeader(stamp)
+        self.seq, self.state_seq, self.q, self.xe_hat, self.q_next, self.q_next_du = \
+            seq, state_seq, q, xe_hat, q_next, q_next_du
+
+
+class CommandOut:
+    KIND = "ControlCommand"
+    __slots__ = ("header", "seq", "state_seq", "u")
+
+    def __init__(self, stamp: Time, seq: int, state_seq: int, u: float) -> None:
+        self.header = OutHeader(stamp)
+        self.seq, self.state_seq, self.u = seq, state_seq, u
+
+
+class StatusOut:
+    KIND = "ConstraintStatus"
+    __slots__ = ("barrier", "blf", "controller", "failure", "feasible", "header", "margin", "seq", "state_seq", "u",
+                 "violation", "z")
+
+    def __init__(self, stamp: Time, seq: int, state_seq: int, controller: str, u: float, z: Sequence[float],
+                 barrier: Sequence[float], margin: Sequence[float], blf: float, feasible: bool, violation: bool,
+                 failure: str) -> None:
+        self.header = OutHeader(stamp)
+        self.seq, self.state_seq, self.controller, self.u, self.z = seq, state_seq, controller, u, z
+        self.barrier, self.margin, self.blf, self.feasible, self.violation, self.failure = \
+            barrier, margin, blf, feasible, violation, failure
+
+
+class ClockOut:
+    KIND = "Clock"
+    __slots__ = ("clock",)
+
+    def __init__(self, clock: Time) -> None:
+        self.clock = clock
+
+
 def read_state(node: Node, gate: InputGate, data: bytes) -> StateSample | None:
     """The plant/state sample in ``data``; None for bytes of another layout, counted ("length") and logged."""
     try:
@@ -311,7 +378,7 @@ def state_fields(msg: Any) -> dict[str, tuple[float, ...]]:
 
 
 class LoopPublisher(Protocol):
-    """What the nodes use of a publisher: a ``Publisher``, or one whose messages the recorder is also handed."""
+    """What the nodes use of a publisher: a ``Publisher``, or a :class:`TappedPublisher`."""
 
     @property
     def topic_name(self) -> str: ...
@@ -381,11 +448,16 @@ class Tap:
 
 
 class TappedPublisher:
-    """A publisher of a :class:`Tap`'s topic: one serialization for DDS and the readers here."""
+    """A loop topic's publisher: the CDR bytes it writes (:func:`.cdr.encode`) go to DDS and to ``readers``.
 
-    def __init__(self, pub: Publisher, tap: Tap, topic: str) -> None:
+    ``readers``: a :class:`Tap`'s list of the topic's readers in this process (empty where
+    none reads it here). The nodes hand it their light messages (:class:`StateOut` and the
+    like) or rosidl's.
+    """
+
+    def __init__(self, pub: Publisher, readers: list[Callable[[bytes], None]]) -> None:
         self.pub = pub
-        self.readers = tap.readers[topic]
+        self.readers = readers
 
     @property
     def topic_name(self) -> str:
@@ -550,11 +622,11 @@ class StackNode(Node):
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
 
-    def loop_publisher(self, msg_type: Any, topic: str, qos: QoSProfile) -> LoopPublisher:
-        """A publisher of ``topic``, whose messages its readers in this process are handed (:class:`Tap`)."""
+    def loop_publisher(self, msg_type: Any, topic: str, qos: QoSProfile) -> TappedPublisher:
+        """A publisher of the loop's ``topic``, whose bytes its readers here are also handed (:class:`Tap`)."""
         pub = self.create_publisher(msg_type, topic, qos)
         tap = self.tap
-        return pub if tap is None or not tap.taps(topic, self.cfg) else TappedPublisher(pub, tap, topic)
+        return TappedPublisher(pub, tap.readers[topic] if tap is not None and tap.taps(topic, self.cfg) else [])
 
     # -- hooks ------------------------------------------------------------------------------
     finished = False

@@ -33,7 +33,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from sccdc_msgs.msg import ConstraintStatus, ControlCommand, EsoEstimate, PlantState
+from sccdc_msgs.msg import ConstraintStatus, EsoEstimate, PlantState
 
 from ..core.config import Config
 from ..core.decide import Answer, ControllerCore, Kind, margins
@@ -78,7 +78,7 @@ class ControllerNode(common.StackNode):
         self.counters = {"finished_here": 0}
         self.last_seq: int | None = None
         self.out_seq = 0
-        self.cached: ControlCommand | None = None
+        self.cached: common.CommandOut | None = None
         self.state_gate = common.state_gate(cfg)  # with the handoff, the ESO's (Handoff.join)
         # handed over, the estimate is q alone (xe_hat is read out of q, for the message)
         nq = len(loop.observers.q0)
@@ -282,11 +282,7 @@ class ControllerNode(common.StackNode):
             self.safe_timer.cancel()
         self.acted_state = st
         self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
-        cmd = ControlCommand()
-        cmd.header.stamp = st.header.stamp
-        cmd.seq = self.out_seq
-        cmd.state_seq = seq
-        cmd.u = answer.u
+        cmd = common.CommandOut(st.header.stamp, self.out_seq, seq, answer.u)
         self.cached = cmd
         self.send(cmd)
         self.publish_status(st, answer)
@@ -294,7 +290,7 @@ class ControllerNode(common.StackNode):
         if answer.note:
             self.publish_diagnostics(st, None)
 
-    def send(self, cmd: ControlCommand) -> None:
+    def send(self, cmd: common.CommandOut) -> None:
         self.sink.publish(cmd)
         if self.handoff is not None:
             self.handoff.command(cmd)
@@ -357,11 +353,7 @@ class ControllerNode(common.StackNode):
     def publish_safe(self, st: PlantState) -> None:
         wd = self.core.watchdog
         assert wd is not None
-        cmd = ControlCommand()
-        cmd.header.stamp = st.header.stamp
-        cmd.seq = self.out_seq
-        cmd.state_seq = st.seq
-        cmd.u = wd.safe_command()
+        cmd = common.CommandOut(st.header.stamp, self.out_seq, st.seq, wd.safe_command())
         self.send(cmd)
         self.publish_status(st, Answer(Kind.SAFE, cmd.u, (), f"safe-{wd.p.safe_mode}"))
         self.out_seq += 1  # after the status: command and status of one answer share a seq
@@ -394,21 +386,13 @@ class ControllerNode(common.StackNode):
     def publish_status(self, st: PlantState, answer: Answer) -> None:
         acted = answer.kind is Kind.ACT
         m, blf, violation, feasible = self.core.status(tuple(st.x), answer.z, acted)
-        msg = ConstraintStatus()
-        msg.header.stamp = st.header.stamp
-        msg.seq = self.out_seq
-        msg.state_seq = st.seq
-        msg.controller = answer.active
-        msg.u = answer.u if answer.kind is not Kind.FAIL else math.nan
-        msg.z = list(answer.z)
         barriers = self.core.law.barriers
-        msg.barrier = list(barriers) if barriers is not None else []
-        msg.margin = m
-        msg.blf = blf
-        msg.violation = violation
-        msg.feasible = feasible if answer.kind is not Kind.SAFE else not violation
-        msg.failure = answer.reason if answer.kind is Kind.FAIL else ""
-        self.status_pub.publish(msg)
+        failed = answer.kind is Kind.FAIL
+        self.status_pub.publish(common.StatusOut(
+            st.header.stamp, self.out_seq, st.seq, answer.active, math.nan if failed else answer.u, tuple(answer.z),
+            tuple(barriers) if barriers is not None else (), tuple(m), float(blf),
+            bool(feasible if answer.kind is not Kind.SAFE else not violation), bool(violation),
+            answer.reason if failed else ""))
         if acted and (violation or st.seq % self.cfg.diagnostics.every == 0):
             self.publish_diagnostics(st, None)
 

@@ -59,7 +59,7 @@ class EsoNode(common.StackNode):
         self.q = self.rt.q0
         #: ``(p, b)``: the first half of the step to the next sample (published with the estimate)
         self.prior: tuple[tuple[float, ...], tuple[float, ...]] | None = None
-        self.cached: EsoEstimate | None = None
+        self.cached: common.EstimateOut | None = None
         self.counters = {"observer_restarts": 0}
         self.state_gate = common.state_gate(self.cfg)
         self.command_source = CommandSource(self.cfg)
@@ -254,15 +254,9 @@ class EsoNode(common.StackNode):
         if self.handoff is not None:
             self.handoff.sample(msg, self.q)  # the command first: it is what the plant waits for
         self.prior = p, b = self.rt.prior(x, self.q)
-        out = EsoEstimate()
-        out.header.stamp = msg.header.stamp
-        out.seq = self.out_seq
+        out = common.EstimateOut(msg.header.stamp, self.out_seq, seq, tuple(self.q),
+                                 xe_hat_vector(self.rt.bank, self.q), tuple(p), tuple(b))
         self.out_seq += 1
-        out.state_seq = seq
-        out.q = list(self.q)
-        out.xe_hat = xe_hat_vector(self.rt.bank, self.q)
-        out.q_next = list(p)
-        out.q_next_du = list(b)
         self.cached = out
         self.pub.publish(out)
         if seq % self.cfg.diagnostics.every == 0 or self.cmd_sources.reason:

@@ -30,12 +30,12 @@ from typing import TYPE_CHECKING, Any
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 
-from sccdc_msgs.msg import ControlCommand, PlantState
+from sccdc_msgs.msg import PlantState
 
 from ..core.config import Config
 from ..core.errors import ConfigError
 from . import topics
-from .common import stamp_ns
+from .common import CommandOut, stamp_ns
 
 if TYPE_CHECKING:
     from .controller_node import ControllerNode
@@ -83,7 +83,7 @@ class Handoff:
         """A sample the plant re-sent: the controller re-sends its answer (or answers, if it could not yet)."""
         self._controller().on_handed_repeat(st)
 
-    def command(self, cmd: ControlCommand) -> None:
+    def command(self, cmd: CommandOut) -> None:
         """A command the controller sent, to the ESO's watch of the command stream."""
         self._eso().take_command(cmd.seq, cmd.state_seq, stamp_ns(cmd), cmd.u)
 

@@ -60,7 +60,7 @@ class CommandSink:
         else:
             self.pub = node.loop_publisher(ControlCommand, topics.COMMAND, common.stream_qos(cfg))
 
-    def publish(self, cmd: ControlCommand) -> None:
+    def publish(self, cmd: common.CommandOut) -> None:
         if not self.float64:
             self.pub.publish(cmd)
             return
