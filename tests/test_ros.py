@@ -1011,6 +1011,7 @@ class _Intruder:
     """A node in this process that joins a running stack: forges commands or publishes a stop."""
 
     def __init__(self) -> None:
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String
 
         from sccdc_controller.nodes.common import STOP_QOS, make_executor
@@ -1026,8 +1027,11 @@ class _Intruder:
         self.stop_pub = self.node.create_publisher(String, "supervisor/stop", STOP_QOS)
         self.String = String
         self.forging = False
-        self.node.create_subscription(ControlCommand, "controller/command", self.on_cmd, STACK_QOS)
-        self.node.create_subscription(PlantState, "plant/state", self.on_state, STACK_QOS)
+        # as `ros2 topic echo` reads (reliable, the last 10): an intruder who keeps every sample of
+        # a loop faster than it falls behind it, and holds the loop's publishers back
+        latest = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(ControlCommand, "controller/command", self.on_cmd, latest)
+        self.node.create_subscription(PlantState, "plant/state", self.on_state, latest)
 
     def on_cmd(self, msg: ControlCommand) -> None:
         if msg.seq != 10**9:
@@ -1082,7 +1086,9 @@ def test_forged_commands_are_never_applied_and_the_run_exits_non_zero_saying_why
         intruder.cmd_pub = intruder.node.create_publisher(ControlCommand, "controller/command", STACK_QOS)
         intruder.forging = True
 
-    code, out, bag = _run_with(tmp_path, ["--duration", "1.5", "--composed"], forge)
+    # long enough that the graph shows the forged publisher to the plant well before the end:
+    # the composed loop runs Example 1 at about 6 000 cycles/s (2026-12-18), 1.5 s were over first
+    code, out, bag = _run_with(tmp_path, ["--duration", "5.0", "--composed"], forge)
     assert code == 1, out[-3000:]
     assert "untrusted source" in out and "/controller/command" in out, out[-3000:]
     rec = json.loads((bag / "recording.json").read_text())
@@ -1566,6 +1572,48 @@ def test_a_composed_lockstep_loop_takes_state_and_command_by_call_without_recurs
         ex.shutdown()
         for node in nodes:
             node.destroy_node()
+
+
+_SLOW_READER = """
+import sys, time, rclpy
+from sccdc_controller.nodes import common
+from sccdc_msgs.msg import PlantState
+rclpy.init(); node = rclpy.create_node("slow_reader"); got = [0]
+node.create_subscription(PlantState, "slow/state", lambda d: got.__setitem__(0, got[0] + 1), common.STACK_QOS,
+                         raw=True)
+ex = common.make_executor("events"); ex.add_node(node)
+while got[0] == 0: ex.spin_once(timeout_sec=0.01)
+time.sleep(1.5)  # busy elsewhere: its history fills, and the writer has to wait
+end = time.monotonic() + 60
+while got[0] < int(sys.argv[1]) and time.monotonic() < end: ex.spin_once(timeout_sec=0.05)
+print("READ", got[0], flush=True)
+"""
+
+
+def test_a_loop_publisher_waits_for_a_slow_reliable_reader_and_it_loses_nothing() -> None:
+    from builtin_interfaces.msg import Time
+
+    from sccdc_controller.nodes import common
+
+    n = 20_000  # more than the reader's history holds (rclpy's publish failed after 100 ms blocked)
+    reader = subprocess.Popen([sys.executable, "-c", _SLOW_READER, str(n)], stdout=subprocess.PIPE, text=True)
+    rclpy.init()
+    try:
+        node = rclpy.create_node("blocked_writer")
+        pub = common.TappedPublisher(node.create_publisher(PlantState, "slow/state", STACK_QOS), [])
+        end = time.monotonic() + 30
+        while pub.get_subscription_count() < 1:
+            assert time.monotonic() < end, "the reader did not match"
+            time.sleep(0.01)
+        stamp = Time(sec=0, nanosec=0)
+        for k in range(n):
+            pub.publish(common.StateOut(stamp, k, (0.0, 1.0), (), (0.0, 0.0), 0.0))
+        out = reader.communicate(timeout=90)[0]
+        assert f"READ {n}" in out, out
+    finally:
+        if reader.poll() is None:
+            reader.kill()
+        rclpy.try_shutdown()
 
 
 def test_the_nodes_light_messages_go_on_the_wire_as_the_rosidl_messages_of_the_same_fields() -> None:

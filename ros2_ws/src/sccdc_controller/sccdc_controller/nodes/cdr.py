@@ -11,6 +11,7 @@ header). Deserializing every message for this was a quarter of a composed cycle.
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from typing import Any
 
 _HEADER = struct.Struct("<iiI")  # sec, nanosec (read as int, it is < 1e9), frame_id length
@@ -45,6 +46,11 @@ def stamp_and_seqs(data: bytes) -> tuple[int, int, int]:
         raise CdrError("truncated header or sequence numbers")
     seq, state_seq = _U64X2.unpack_from(data, start)
     return stamp_ns, int(seq), int(state_seq)
+
+
+def stamp_ns(data: bytes) -> int:
+    """``header.stamp`` of a message that starts with a ``std_msgs/Header``, in ns."""
+    return _header(data)[0]
 
 
 def _header(data: bytes) -> tuple[int, int]:
@@ -185,13 +191,6 @@ _FIELDS: dict[str, tuple[str, ...]] = {
     "EsoEstimate": ("h", "Q", "Q", "D", "D", "D", "D"),
     "ConstraintStatus": ("h", "Q", "Q", "s", "d", "D", "D", "D", "d", "?", "?", "s"),
 }
-_VALUES: dict[str, Any] = {
-    "PlantState": lambda m: (m.seq, m.x, m.x_true, m.delta, m.u_applied),
-    "ControlCommand": lambda m: (m.seq, m.state_seq, m.u),
-    "EsoEstimate": lambda m: (m.seq, m.state_seq, m.q, m.xe_hat, m.q_next, m.q_next_du),
-    "ConstraintStatus": lambda m: (m.seq, m.state_seq, m.controller.encode("utf-8"), m.u, m.z, m.barrier, m.margin,
-                                   m.blf, m.feasible, m.violation, m.failure.encode("utf-8")),
-}
 _SIZE = {"Q": 8, "d": 8, "?": 1}
 _LAYOUTS: dict[tuple[Any, ...], struct.Struct] = {}
 _CLOCK_OUT = struct.Struct("<4siI")
@@ -238,6 +237,56 @@ def _layout(kinds: tuple[str, ...], lengths: tuple[int, ...]) -> struct.Struct:
     return struct.Struct("".join(fmt))
 
 
+def _packer(name: str, lengths: tuple[int, ...]) -> struct.Struct:
+    """The struct of one shape of message ``name``, compiled at its first use."""
+    key = (name, lengths)
+    layout = _LAYOUTS.get(key)
+    if layout is None:
+        if len(_LAYOUTS) > 256:  # shapes are few (a failure text is one more); never grow without bound
+            _LAYOUTS.clear()
+        layout = _LAYOUTS[key] = _layout(_FIELDS[name], lengths)
+    return layout
+
+
+# One writer per message: its fields in _FIELDS' order, each sequence as its count and then
+# its elements, each string as its length with the NUL and then its bytes, all to one pack
+# (a loop over the kinds per message was 8 % of a composed cycle).
+def _plant_state(m: Any) -> bytes:
+    h = m.header
+    fr, st, x, xt, d = h.frame_id.encode("utf-8"), h.stamp, m.x, m.x_true, m.delta
+    return _packer("PlantState", (len(fr), len(x), len(xt), len(d))).pack(
+        _ENCAPSULATION, st.sec, st.nanosec, len(fr) + 1, fr, m.seq, len(x), *x, len(xt), *xt, len(d), *d,
+        m.u_applied)
+
+
+def _control_command(m: Any) -> bytes:
+    h = m.header
+    fr, st = h.frame_id.encode("utf-8"), h.stamp
+    return _packer("ControlCommand", (len(fr),)).pack(
+        _ENCAPSULATION, st.sec, st.nanosec, len(fr) + 1, fr, m.seq, m.state_seq, m.u)
+
+
+def _eso_estimate(m: Any) -> bytes:
+    h = m.header
+    fr, st, q, xe, qn, qd = h.frame_id.encode("utf-8"), h.stamp, m.q, m.xe_hat, m.q_next, m.q_next_du
+    return _packer("EsoEstimate", (len(fr), len(q), len(xe), len(qn), len(qd))).pack(
+        _ENCAPSULATION, st.sec, st.nanosec, len(fr) + 1, fr, m.seq, m.state_seq, len(q), *q, len(xe), *xe,
+        len(qn), *qn, len(qd), *qd)
+
+
+def _constraint_status(m: Any) -> bytes:
+    h = m.header
+    fr, st, c, f = h.frame_id.encode("utf-8"), h.stamp, m.controller.encode("utf-8"), m.failure.encode("utf-8")
+    z, b, mg = m.z, m.barrier, m.margin
+    return _packer("ConstraintStatus", (len(fr), len(c), len(z), len(b), len(mg), len(f))).pack(
+        _ENCAPSULATION, st.sec, st.nanosec, len(fr) + 1, fr, m.seq, m.state_seq, len(c) + 1, c, m.u,
+        len(z), *z, len(b), *b, len(mg), *mg, m.blf, m.feasible, m.violation, len(f) + 1, f)
+
+
+_WRITERS: dict[str, Callable[[Any], bytes]] = {"PlantState": _plant_state, "ControlCommand": _control_command,
+                            "EsoEstimate": _eso_estimate, "ConstraintStatus": _constraint_status}
+
+
 def encode(msg: Any) -> bytes:
     """The CDR bytes of one of the loop's messages (PlantState, EsoEstimate, ControlCommand,
     ConstraintStatus, rosgraph_msgs/Clock), as a subscription of it receives them.
@@ -248,27 +297,7 @@ def encode(msg: Any) -> bytes:
     name = getattr(msg, "KIND", None) or type(msg).__name__  # a node's light message, or rosidl's
     if name == "Clock":
         return _CLOCK_OUT.pack(_ENCAPSULATION, msg.clock.sec, msg.clock.nanosec)
-    kinds = _FIELDS.get(name)
-    if kinds is None:
+    writer = _WRITERS.get(name)
+    if writer is None:
         raise TypeError(f"no CDR writer for {type(msg).__module__}.{name}")
-    header = msg.header
-    frame = header.frame_id.encode("utf-8")
-    values = _VALUES[name](msg)
-    lengths = (len(frame), *(len(v) for k, v in zip(kinds[1:], values, strict=True) if k in "Ds"))
-    key = (name, lengths)
-    layout = _LAYOUTS.get(key)
-    if layout is None:
-        if len(_LAYOUTS) > 256:  # shapes are few (a failure text is one more); never grow without bound
-            _LAYOUTS.clear()
-        layout = _LAYOUTS[key] = _layout(kinds, lengths)
-    flat: list[Any] = [_ENCAPSULATION, header.stamp.sec, header.stamp.nanosec, len(frame) + 1, frame]
-    for kind, v in zip(kinds[1:], values, strict=True):
-        if kind == "D":
-            flat.append(len(v))
-            flat.extend(v)
-        elif kind == "s":
-            flat.append(len(v) + 1)
-            flat.append(v)
-        else:
-            flat.append(v)
-    return layout.pack(*flat)
+    return writer(msg)

@@ -33,6 +33,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
@@ -465,13 +466,43 @@ class TappedPublisher:
 
     def publish(self, msg: Any) -> None:
         data = cdr.encode(msg)
-        self.pub.publish(data)
+        try:
+            self.pub.publish(data)
+        except RuntimeError as exc:  # rclpy's RCLError
+            self._publish_blocked(data, exc)
         for read in self.readers:
             read(data)
+
+    def _publish_blocked(self, data: bytes, exc: RuntimeError) -> None:
+        """Publish again while a reader holds the writer back; raise after ``PUBLISH_BLOCKED_S``.
+
+        A reliable KEEP_ALL writer (lockstep) waits for a reader whose history is full to
+        take its messages, up to Fast DDS's max_blocking_time (100 ms), then fails ("cannot
+        publish data"): a slow reliable reader, a second recorder or a tool, paces the lockstep
+        loop. That failure ended the process (exit 3) where a test's slow intruder read the
+        state; now the loop waits for the reader, says so, and fails only if it never catches up.
+        """
+        topic = self.pub.topic_name
+        get_logger("sccdc").warning(f"{topic}: a reader takes its messages too slowly ({exc}); the loop waits for "
+                                    f"it, {PUBLISH_BLOCKED_S:g} s at most", throttle_duration_sec=5.0)
+        give_up = time.monotonic() + PUBLISH_BLOCKED_S
+        while True:
+            time.sleep(0.001)  # rclpy's publish keeps the GIL while it blocks: a reader in this process needs it
+            try:
+                self.pub.publish(data)
+                return
+            except RuntimeError as again:
+                if time.monotonic() > give_up:
+                    raise RuntimeError(f"{topic}: a reliable reader took none of its messages for "
+                                       f"{PUBLISH_BLOCKED_S:g} s: {again}") from again
 
     def get_subscription_count(self) -> int:
         # each reader by call counts as the match it replaces
         return self.pub.get_subscription_count() + len(self.readers)
+
+
+#: how long a loop publisher retries a publish a slow reliable reader holds back (s)
+PUBLISH_BLOCKED_S = 30.0
 
 
 class CallSoon:
@@ -587,13 +618,18 @@ class SourceGate:
         expected = cfg.sources.expected_publishers
         self.node = node
         self.subs = dict(subs)
-        self.check_ = SourceCheck({sub.topic_name: expected for sub in subs.values()}, enabled=expected > 0)
+        self.expected = {sub.topic_name: expected for sub in subs.values()}
+        self.check_ = SourceCheck(self.expected, enabled=expected > 0)
 
     def trusted(self, now_s: float) -> bool:
         """Whether every gated input has its expected publishers; logs an ERROR once per episode."""
-        if not self.check_.enabled:
+        check = self.check_
+        if not check.enabled:
             return True
-        reason = self.check_.check({sub.topic_name: sub.get_publisher_count() for sub in self.subs.values()}, now_s)
+        counts = {sub.topic_name: sub.get_publisher_count() for sub in self.subs.values()}
+        if counts == self.expected and not check.reason:
+            return True  # what check() would find, with no episode open to close: once per sample on the loop's path
+        reason = check.check(counts, now_s)
         if reason is None:
             return True
         if self.check_.changed:

@@ -52,6 +52,7 @@ from ..core.errors import ConfigError
 from ..core.expr import compile_box_check
 from ..core.gate import SequenceAudit, stop_verdict
 from ..core.metrics import DIVERGED_FACTOR, divergence
+from ..core.pacing import SamplePacer
 from . import cdr, common, topics
 
 _CLASSES: dict[str, Any] = {
@@ -65,6 +66,10 @@ _CLASSES: dict[str, Any] = {
 AUDIT_EVERY_S = 0.02
 #: how long before a take the messages it records were received at the latest (RecorderNode.take)
 TAKE_MARGIN_NS = 1_000_000
+#: lockstep: a loop topic silent this long (wall time) no longer holds the others back (s)
+PACER_HOLD_S = 0.5
+#: lockstep: the most taken messages held back for a topic that lags (then written anyway)
+HELD_MAX = 50_000
 #: how often the recorder looks whether each of its readers has matched a publisher, until all have (s)
 READY_CHECK_S = 0.005
 #: how long until it says which have not, and looks less often from then on (s)
@@ -119,8 +124,11 @@ class RecorderNode(common.StackNode):
         take_s = cfg.params["bag.take_period_s"]
         #: subscriptions taken from by :meth:`take`: (topic, rcl handle, message class)
         self.taken: list[tuple[str, Any, Any]] = []
-        #: taken, but received after the take began: recorded by the next (:meth:`take`)
-        self.held: list[tuple[int, int, str, bytes]] = []
+        #: taken, ``(order_ns, rank, topic, bytes, received_ns)``, not recorded yet (:meth:`take`)
+        self.held: list[tuple[int, int, str, bytes, int]] = []
+        # lockstep: what it takes is written in sample order, up to what every loop topic has reached
+        self.pacer = None if self.realtime else SamplePacer(
+            [t for t in self.loop if t not in (self.tap.recorded if self.tap is not None else ())], PACER_HOLD_S)
         # no executor knows this node, so nothing wakes for its subscriptions' messages
         # (nor does it serve parameters or log: the recorder does)
         self.intake = Node("recorder_intake", namespace=self.get_namespace(), start_parameter_services=False,
@@ -204,31 +212,51 @@ class RecorderNode(common.StackNode):
         self.on_message(topic, data, time.time_ns())
 
     def take(self, everything: bool = False) -> None:
-        """Record what reached the intake's subscriptions before this take began, in the order received.
+        """Record, in order, what reached the intake's subscriptions; ``everything``: all of it (the end).
 
         Each topic is taken in turn while the loop runs on, so a topic taken later holds
         samples the earlier ones do not have yet; recorded as they come, those later samples
-        opened bag splits ahead of the others (a test saw a split of commands alone). So a
-        take records only what was received before it began (the middleware's receive
-        stamps, system time, which a real-time bag logs) and keeps the rest for the next;
-        ``everything`` records all of it (the end). The cut lies ``TAKE_MARGIN_NS`` before the
-        take: a message is stamped as received a moment before its reader holds it.
+        opened bag splits ahead of the others (a test saw a split of commands alone).
+
+        - Real time: a take records only what was received before it began (the middleware's
+          receive stamps, system time, which a real-time bag logs) and keeps the rest for the
+          next. The cut lies ``TAKE_MARGIN_NS`` before the take: a message is stamped as
+          received a moment before its reader holds it.
+        - Lockstep: in sample order (the stamps, sim time, which a lockstep bag logs), up to the
+          sample every loop topic taken has reached (:class:`~..core.pacing.SamplePacer`): the
+          receive stamps of one stream were seen lagging another's by hundreds of samples.
+          At most ``HELD_MAX`` messages wait.
         """
-        cutoff = time.time_ns() - TAKE_MARGIN_NS
+        pacer = self.pacer
+        wall_s = time.monotonic()
         batch = self.held
         for rank, (topic, handle, cls) in enumerate(self.taken):
+            stamped = topic in _STAMPED
             while (got := handle.take_message(cls, True)) is not None:
                 data, info = got
-                batch.append((info["received_timestamp"], rank, topic, data))
-        batch.sort(key=_received_order)
-        upto = len(batch) if everything else bisect.bisect_right(batch, cutoff, key=_received_ns)
+                received_ns = info["received_timestamp"]
+                if pacer is None:
+                    batch.append((received_ns, rank, topic, data, received_ns))
+                    continue
+                order_ns = _sample_ns(topic, data) if stamped else -1  # no stamp: written at once
+                pacer.seen(topic, order_ns, wall_s)
+                batch.append((order_ns, rank, topic, data, received_ns))
+        batch.sort(key=_order)
+        if everything:
+            upto = len(batch)
+        elif pacer is None:
+            upto = bisect.bisect_right(batch, time.time_ns() - TAKE_MARGIN_NS, key=_order_ns)
+        else:
+            mark = pacer.mark(wall_s)
+            upto = len(batch) if mark is None else bisect.bisect_right(batch, mark, key=_order_ns)
+            upto = max(upto, len(batch) - HELD_MAX)
         self.held = batch[upto:]
         for i in range(upto):
             if self.finished:  # complete: the drain records the rest (a dropped one would read as lost)
                 self.held[:0] = batch[i:upto]
                 return
-            recv_ns, _, topic, data = batch[i]
-            self.on_message(topic, data, recv_ns)
+            _, _, topic, data, received_ns = batch[i]
+            self.on_message(topic, data, received_ns)
 
     def offered_qos(self, name: str) -> list[Qos]:
         """The QoS each publisher of ``name`` offers, as rosbag2 records it (for replay to offer the same).
@@ -318,7 +346,9 @@ class RecorderNode(common.StackNode):
             if now - self.last_report > 0.5:
                 self.last_report = now
                 print(f"SCCDC_PROGRESS {self.last_t_s:.6f}", flush=True)
-        if self.expect and not self.draining and self._complete():
+        # the end can come only with this topic's last answer, or once a stop, a failure or a divergence is in
+        if self.expect and not self.draining and (self.answered.get(topic, -1) >= self.expect - 1 or self.failure
+                                                  or self.stops or self.diverged is not None) and self._complete():
             self.finished = self.completed = True
 
     def _watch_divergence(self, seq: int, data: bytes) -> None:
@@ -441,12 +471,25 @@ def _never(_: Any) -> None:
     """The intake's subscriptions are taken from (RecorderNode.take), never called back."""
 
 
-def _received_order(item: tuple[int, int, str, bytes]) -> tuple[int, int]:
+def _order(item: tuple[int, int, str, bytes, int]) -> tuple[int, int]:
     return item[0], item[1]
 
 
-def _received_ns(item: tuple[int, int, str, bytes]) -> int:
+def _order_ns(item: tuple[int, int, str, bytes, int]) -> int:
     return item[0]
+
+
+#: the recorded topics whose messages start with a std_msgs/Header (or are a Clock)
+_STAMPED = frozenset({topics.STATE, topics.ESTIMATE, topics.COMMAND, topics.STATUS, topics.DIAGNOSTICS,
+                      topics.CLOCK, topics.JOINT_STATES})
+
+
+def _sample_ns(topic: str, data: bytes) -> int:
+    """A lockstep message's sample time, to order a take by; -1 (at once) where unreadable (on_message says why)."""
+    try:
+        return cdr.clock_ns(data) if topic == topics.CLOCK else cdr.stamp_ns(data)
+    except cdr.CdrError:
+        return -1
 
 
 def _qos(q: Any) -> Qos:
