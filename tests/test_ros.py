@@ -1564,6 +1564,9 @@ def test_a_composed_lockstep_loop_takes_state_and_command_by_call_without_recurs
             ex.add_node(node)
         _spin_until(ex, lambda: plant.done)
         assert inside == []  # each command taken after its sample's call returned: no recursion
+        # and the executor is served between batches: not one callback for the whole run
+        soon = plant.tap.readers[topics.COMMAND][0]  # type: ignore[union-attr]
+        assert soon.passes >= plant.plant.k / common.CALL_BATCH
         cfg = cfgmod.load(EXAMPLES / "example1.yaml", [f"duration_s={duration_s}"])
         offline = simulate(build_loop(cfg, cfg.controller.law))
         assert plant.plant.k == offline.x.shape[0] - 1

@@ -501,6 +501,9 @@ class TappedPublisher:
         return self.pub.get_subscription_count() + len(self.readers)
 
 
+#: the most calls :class:`CallSoon` makes in one executor callback: the executor serves its other
+#: work (timers, stops, signals) at least every this many composed cycles (about 2.5 ms)
+CALL_BATCH = 16
 #: how long a loop publisher retries a publish a slow reliable reader holds back (s)
 PUBLISH_BLOCKED_S = 30.0
 
@@ -517,6 +520,8 @@ class CallSoon:
         self.queue: collections.deque[bytes] = collections.deque()
         self.timer = node.create_timer(1e-9, self._run)
         self.timer.cancel()
+        #: executor callbacks run (each makes at most CALL_BATCH calls)
+        self.passes = 0
 
     def __call__(self, data: bytes) -> None:
         self.queue.append(data)
@@ -524,8 +529,14 @@ class CallSoon:
 
     def _run(self) -> None:
         self.timer.cancel()
+        self.passes += 1
         queue = self.queue
-        while queue:
+        # a call queues the next (the plant's command publishes the sample that brings the next
+        # command): unbounded, one callback would run the whole loop, and no timer, stop or
+        # signal would be served until its end; what is left waits for the timer, reset meanwhile
+        for _ in range(CALL_BATCH):
+            if not queue:
+                return
             self.call(queue.popleft())
 
 
