@@ -629,8 +629,7 @@ class SourceGate:
         expected = cfg.sources.expected_publishers
         self.node = node
         self.subs = dict(subs)
-        self.expected = {sub.topic_name: expected for sub in subs.values()}
-        self.check_ = SourceCheck(self.expected, enabled=expected > 0)
+        self.check_ = SourceCheck({sub.topic_name: expected for sub in subs.values()}, enabled=expected > 0)
 
     def trusted(self, now_s: float) -> bool:
         """Whether every gated input has its expected publishers; logs an ERROR once per episode."""
@@ -638,7 +637,7 @@ class SourceGate:
         if not check.enabled:
             return True
         counts = {sub.topic_name: sub.get_publisher_count() for sub in self.subs.values()}
-        if counts == self.expected and not check.reason:
+        if counts == check.expected and not check.reason:
             return True  # what check() would find, with no episode open to close: once per sample on the loop's path
         reason = check.check(counts, now_s)
         if reason is None:
