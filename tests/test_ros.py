@@ -1476,7 +1476,7 @@ def test_the_cdr_writer_gives_the_wire_layout_that_rosbags_and_rclpy_decode_back
     check()
 
 
-def test_a_tapped_publisher_hands_the_recorder_of_its_process_the_bytes_a_subscriber_receives(
+def test_a_tapped_publisher_hands_its_readers_here_the_bytes_a_subscriber_receives_and_the_message(
         ros_context: Callable[[Path, list[str]], None]) -> None:
     from sccdc_controller.nodes import common
 
@@ -1484,9 +1484,9 @@ def test_a_tapped_publisher_hands_the_recorder_of_its_process_the_bytes_a_subscr
     node = rclpy.create_node("tapped")
     tap = common.Tap(["recorder", "plant"])
     assert tap.recorded == {topics.STATE, topics.CLOCK}  # the plant's: the ESO and controller publish elsewhere
-    by_call: list[tuple[str, bytes]] = []
+    by_call: list[tuple[bytes, Any]] = []
     by_dds: list[bytes] = []
-    tap.add_reader(topics.STATE, lambda data: by_call.append((topics.STATE, data)))
+    tap.add_reader(topics.STATE, lambda data, msg: by_call.append((data, msg)))
     pub = common.TappedPublisher(node.create_publisher(PlantState, topics.STATE, STACK_QOS), tap.readers[topics.STATE])
     node.create_subscription(PlantState, topics.STATE, by_dds.append, STACK_QOS, raw=True)
     ex = common.make_executor("single")
@@ -1496,7 +1496,7 @@ def test_a_tapped_publisher_hands_the_recorder_of_its_process_the_bytes_a_subscr
     msg = PlantState(seq=7, x=[0.5, -1.0], delta=[0.0, 2.0], u_applied=0.25)
     pub.publish(msg)
     _spin_until(ex, lambda: bool(by_dds))
-    assert by_call == [(topics.STATE, by_dds[0])]
+    assert by_call == [(by_dds[0], msg)] and by_call[0][1] is msg
     assert deserialize_message(by_dds[0], PlantState) == msg
     node.destroy_node()
 
@@ -1544,7 +1544,7 @@ def test_a_composed_lockstep_loop_takes_state_and_command_by_call_without_recurs
         assert not subscribed & {"/plant/state", "/controller/command"}, subscribed
         publishing = [False]
         inside: list[int] = []
-        publish_sample, on_command = plant.publish_sample, plant.on_command
+        publish_sample, on_command = plant.publish_sample, plant.on_command_handed
 
         def watched_publish() -> Any:
             publishing[0] = True
@@ -1553,10 +1553,10 @@ def test_a_composed_lockstep_loop_takes_state_and_command_by_call_without_recurs
             finally:
                 publishing[0] = False
 
-        def watched_command(data: Any) -> None:
+        def watched_command(cmd: Any) -> None:
             if publishing[0]:
                 inside.append(plant.plant.k)
-            on_command(data)
+            on_command(cmd)
 
         plant.publish_sample = watched_publish  # type: ignore[method-assign]
         plant.tap.readers[topics.COMMAND][0].call = watched_command  # type: ignore[union-attr]
@@ -1619,15 +1619,15 @@ def test_a_loop_publisher_waits_for_a_slow_reliable_reader_and_it_loses_nothing(
         rclpy.try_shutdown()
 
 
-def test_the_nodes_light_messages_go_on_the_wire_as_the_rosidl_messages_of_the_same_fields() -> None:
+def _light_cases() -> tuple[Any, list[tuple[Any, Any]]]:
+    """A stamp, and the nodes' light messages each with the rosidl message of the same fields."""
     from builtin_interfaces.msg import Time
-    from rosgraph_msgs.msg import Clock
 
-    from sccdc_controller.nodes import cdr, common
+    from sccdc_controller.nodes import common
     from sccdc_msgs.msg import ConstraintStatus
 
     stamp = Time(sec=12, nanosec=345_678_901)
-    cases = [
+    return stamp, [
         (common.StateOut(stamp, 7, (0.5, -1.0), (), (0.0, 2.0), 0.25),
          PlantState(seq=7, x=[0.5, -1.0], x_true=[], delta=[0.0, 2.0], u_applied=0.25)),
         (common.StateOut(stamp, 8, (0.5, -1.0, 3.0), (0.4, -1.1, 2.9), (), -3.5),
@@ -1643,6 +1643,14 @@ def test_the_nodes_light_messages_go_on_the_wire_as_the_rosidl_messages_of_the_s
          ConstraintStatus(seq=5, state_seq=10, controller="safe-hold", u=math.nan, z=[], barrier=[0.5], margin=[0.1],
                           blf=0.0, feasible=False, violation=True, failure="a failure, é")),
     ]
+
+
+def test_the_nodes_light_messages_go_on_the_wire_as_the_rosidl_messages_of_the_same_fields() -> None:
+    from rosgraph_msgs.msg import Clock
+
+    from sccdc_controller.nodes import cdr, common
+
+    stamp, cases = _light_cases()
     for light, ros in cases:
         ros.header.stamp = stamp
         data = cdr.encode(light)
@@ -1652,6 +1660,29 @@ def test_the_nodes_light_messages_go_on_the_wire_as_the_rosidl_messages_of_the_s
             assert repr(getattr(back, name)) == repr(getattr(ros, name)), (type(ros).__name__, name)
     clock = cdr.encode(common.ClockOut(stamp))
     assert clock == cdr.encode(Clock(clock=stamp)) and deserialize_message(clock, Clock).clock == stamp
+
+
+def test_a_reader_by_call_reads_of_the_handed_message_what_a_subscriber_reads_of_its_bytes() -> None:
+    from sccdc_controller.nodes import cdr, common
+    from sccdc_controller.nodes.recorder_node import handed_fields, read_fields
+
+    stamp, cases = _light_cases()
+    topic_of = {"PlantState": topics.STATE, "EsoEstimate": topics.ESTIMATE, "ControlCommand": topics.COMMAND,
+                "ConstraintStatus": topics.STATUS}
+    for light, _ in [*cases, (common.ClockOut(stamp), None)]:
+        data = cdr.encode(light)
+        topic = topic_of.get(light.KIND, topics.CLOCK)
+        for audited in (True, False):  # False: a topic of the bag outside the loop's audit
+            got, want = handed_fields(topic, light, audited), read_fields(topic, data, audited)
+            assert got == want and all(type(g) is type(w) for g, w in zip(got, want, strict=True)), light.KIND
+        if topic == topics.STATE:
+            # the recorder's divergence watch, and the ESO's input (the gate's fields, stamp, number)
+            assert tuple(light.x_true or light.x) == cdr.plant_truth(data)
+            sample = common.StateSample(data)
+            assert common.state_fields(light) == common.state_fields(sample)
+            assert (common.stamp_ns(light), light.seq) == (common.stamp_ns(sample), sample.seq)
+        if topic == topics.COMMAND:  # the plant's input
+            assert (common.stamp_ns(light), light.seq, light.state_seq, light.u) == cdr.command(data)
 
 
 def test_the_cdr_readers_find_the_fields_rclpy_serialized() -> None:

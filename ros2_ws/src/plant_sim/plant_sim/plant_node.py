@@ -87,7 +87,7 @@ class PlantSimNode(common.StackNode):
         if self.tap is not None and self.tap.by_call(topics.COMMAND, cfg):
             # handed each command's bytes by the controller beside us (common.Tap), taken once its
             # call has returned: the command publishes the next sample, which would recurse
-            self.tap.add_reader(topics.COMMAND, common.CallSoon(self, self.on_command))
+            self.tap.add_reader(topics.COMMAND, common.CallSoon(self, self.on_command_handed))
             self.cmd_sub = common.GraphWatch(self, topics.COMMAND)
         else:
             callback = self.on_command_rt if self.realtime else self.on_command
@@ -205,9 +205,17 @@ class PlantSimNode(common.StackNode):
         if self.done or not self.started:
             return
         cmd = self.read_command(msg)
-        if cmd is None:
+        if cmd is not None:
+            self.take_command(*cmd)
+
+    def on_command_handed(self, cmd: common.CommandOut) -> None:
+        """A command handed over by the controller beside us (common.Tap): its fields, not its bytes read again."""
+        if self.done or not self.started:
             return
-        seq, state_seq, stamp_ns, u = cmd
+        self.take_command(cmd.seq, cmd.state_seq, common.stamp_ns(cmd), cmd.u)
+
+    def take_command(self, seq: int, state_seq: int, stamp_ns: int, u: float) -> None:
+        """A lockstep command read: gated, then the plant steps on it."""
         if not self.commands_trusted():
             # a second command source: advance on the safe command, never on either stream
             if state_seq == self.plant.k:

@@ -389,6 +389,10 @@ class LoopPublisher(Protocol):
     def get_subscription_count(self) -> int: ...
 
 
+#: a reader by call of a :class:`Tap`: ``read(data, msg)``, the CDR bytes published and the message
+#: they encode (the publisher's own object: read it, never change it; it holds the same values
+#: as the bytes, so a reader here takes stamps and fields without parsing them again)
+TapReader = Callable[[bytes, Any], None]
 #: the per-cycle topics a :class:`Tap` hands over, by the node that publishes each
 _TAP_PUBLISHERS = ((topics.STATE, "plant"), (topics.CLOCK, "plant"), (topics.ESTIMATE, "eso"),
                    (topics.COMMAND, "controller"), (topics.STATUS, "controller"))
@@ -397,13 +401,16 @@ _CALL_READERS = {topics.STATE: ("plant", "eso"), topics.COMMAND: ("controller", 
 
 
 class Tap:
-    """The loop's messages published in this process, handed as bytes to their readers here.
+    """The loop's messages published in this process, handed to their readers here.
 
     A subscription to a topic published in the same process costs each message a send, a
     wake of a receive thread and an executor dispatch, on the loop's one thread. So each
     loop message published here is serialized once (:func:`.cdr.encode`, the wire's
-    bytes), published as those bytes for readers elsewhere, and handed as the same bytes
-    to the readers of this process, in the order they registered (:meth:`add_reader`):
+    bytes), published as those bytes for readers elsewhere, and handed to the readers of
+    this process with the message object they encode (:data:`TapReader`), in the order
+    the readers registered (:meth:`add_reader`). A reader here reads the object's fields,
+    as the publisher wrote them, instead of parsing the bytes again (the recorder its
+    stamps and sequence numbers, the ESO each sample, the plant each command):
 
     - the recorder (``sccdc run --composed``), registered first, for every loop topic
       published here (:attr:`recorded`). It subscribes only to the topics published
@@ -426,7 +433,7 @@ class Tap:
         self.recorded = frozenset(t for t, n in _TAP_PUBLISHERS if n in self.here) if "recorder" in self.here \
             else frozenset()
         #: each topic's readers here, by call, in order (the publisher holds the same list)
-        self.readers: dict[str, list[Callable[[bytes], None]]] = {t: [] for t, _ in _TAP_PUBLISHERS}
+        self.readers: dict[str, list[TapReader]] = {t: [] for t, _ in _TAP_PUBLISHERS}
 
     def by_call(self, topic: str, cfg: cfgmod.Config) -> bool:
         """Whether the stack's reader of ``topic`` takes it by call from its publisher beside it."""
@@ -444,7 +451,7 @@ class Tap:
         """Whether a publisher of ``topic`` here hands its messages over (:class:`TappedPublisher`)."""
         return topic in self.recorded or self.by_call(topic, cfg)
 
-    def add_reader(self, topic: str, read: Callable[[bytes], None]) -> None:
+    def add_reader(self, topic: str, read: TapReader) -> None:
         self.readers[topic].append(read)
 
 
@@ -456,7 +463,7 @@ class TappedPublisher:
     like) or rosidl's.
     """
 
-    def __init__(self, pub: Publisher, readers: list[Callable[[bytes], None]]) -> None:
+    def __init__(self, pub: Publisher, readers: list[TapReader]) -> None:
         self.pub = pub
         self.readers = readers
 
@@ -471,7 +478,7 @@ class TappedPublisher:
         except RuntimeError as exc:  # rclpy's RCLError
             self._publish_blocked(data, exc)
         for read in self.readers:
-            read(data)
+            read(data, msg)
 
     def _publish_blocked(self, data: bytes, exc: RuntimeError) -> None:
         """Publish again while a reader holds the writer back; raise after ``PUBLISH_BLOCKED_S``.
@@ -509,22 +516,22 @@ PUBLISH_BLOCKED_S = 30.0
 
 
 class CallSoon:
-    """``call(data)`` from the executor, soon after: a reader by call that must not act inside the publisher's call.
+    """``call(msg)`` from the executor, soon after: a reader by call that must not act inside the publisher's call.
 
     A timer reset per call (5-7 µs a hop, ``bench/timer_hop.py``): rclpy's guard conditions
     would be the usual tool, but its EventsExecutor refuses them.
     """
 
-    def __init__(self, node: Node, call: Callable[[bytes], None]) -> None:
+    def __init__(self, node: Node, call: Callable[[Any], None]) -> None:
         self.call = call
-        self.queue: collections.deque[bytes] = collections.deque()
+        self.queue: collections.deque[Any] = collections.deque()
         self.timer = node.create_timer(1e-9, self._run)
         self.timer.cancel()
         #: executor callbacks run (each makes at most CALL_BATCH calls)
         self.passes = 0
 
-    def __call__(self, data: bytes) -> None:
-        self.queue.append(data)
+    def __call__(self, data: bytes, msg: Any) -> None:
+        self.queue.append(msg)
         self.timer.reset()
 
     def _run(self) -> None:

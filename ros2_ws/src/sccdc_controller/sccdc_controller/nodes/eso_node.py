@@ -75,7 +75,7 @@ class EsoNode(common.StackNode):
                                                       common.STACK_QOS)
         elif self.tap is not None and self.tap.by_call(topics.STATE, self.cfg):
             # handed each sample's bytes by the plant beside us (common.Tap); the graph counts its publishers
-            self.tap.add_reader(topics.STATE, self.on_state_bytes)
+            self.tap.add_reader(topics.STATE, self.on_state_handed)
             self.state_sub = common.GraphWatch(self, topics.STATE)
         elif handoff is not None and self.cfg.timing.mode == "realtime":
             # the controller subscribes to nothing: its watchdog's QoS events come through us
@@ -142,6 +142,10 @@ class EsoNode(common.StackNode):
         st = common.read_state(self, self.state_gate, data)
         if st is not None:
             self.on_state(st)
+
+    def on_state_handed(self, data: bytes, msg: common.StateOut) -> None:
+        # the plant's own sample beside us: its fields, not its bytes read again
+        self.on_state(msg)
 
     def on_command_bytes(self, data: bytes) -> None:
         try:

@@ -153,7 +153,7 @@ class RecorderNode(common.StackNode):
         if self.tap is not None:
             # built first (nodes/composed.py), so each sample is recorded before the loop's readers here act on it
             for topic in tapped:
-                self.tap.add_reader(topic, functools.partial(self._arrived, topic))
+                self.tap.add_reader(topic, functools.partial(self.on_handed, topic))
         self.names = {t: sub.topic_name for t, sub in self.subs.items()}  # resolved: namespace and remaps
         self.qos_cache: dict[str, list[Qos]] = {}
         self.create_timer(1.0, self.refresh_qos)
@@ -208,8 +208,21 @@ class RecorderNode(common.StackNode):
         return cb
 
     def _arrived(self, topic: str, data: bytes) -> None:
-        """A message handed over (common.Tap) or called back: received now."""
+        """A message called back by its subscription: received now."""
         self.on_message(topic, data, time.time_ns())
+
+    def on_handed(self, topic: str, data: bytes, msg: Any) -> None:
+        """A message handed over by its publisher here (:class:`~.common.Tap`): received now.
+
+        ``msg`` is the object ``data`` encodes: its stamp, sequence numbers, failure and true
+        state are read from its fields, not parsed from the bytes again (:meth:`on_message`).
+        """
+        if self.finished:
+            return
+        recv_ns = time.time_ns()
+        stamp_ns, seq, state_seq, failure = handed_fields(topic, msg, topic in self.audits)
+        truth = tuple(msg.x_true or msg.x) if topic == topics.STATE and self.diverged is None else None
+        self._record(topic, data, recv_ns, stamp_ns, seq, state_seq, failure, truth)
 
     def take(self, everything: bool = False) -> None:
         """Record, in order, what reached the intake's subscriptions; ``everything``: all of it (the end).
@@ -296,27 +309,29 @@ class RecorderNode(common.StackNode):
         """Audit and record one message; ``recv_ns``: when it was received (system time, ns)."""
         if self.finished:
             return
-        failure = ""
+        truth: tuple[float, ...] | None = None
         try:
-            if topic == topics.CLOCK:
-                stamp_ns, seq, state_seq = cdr.clock_ns(data), -1, -1
-            elif topic in self.audits:
-                stamp_ns, seq, state_seq = cdr.stamp_and_seqs(data)
-                # read from the CDR: deserializing each status was an eighth of the recorder's time
-                if topic == topics.STATUS:
-                    failure = cdr.status_failure(data)
-            else:
-                stamp_ns, seq, state_seq = -1, -1, -1
+            stamp_ns, seq, state_seq, failure = read_fields(topic, data, topic in self.audits)
         except cdr.CdrError as exc:
             self.get_logger().error(f"{self.names[topic]}: not recorded: {exc}", throttle_duration_sec=1.0)
             return
+        if topic == topics.STATE and self.diverged is None:
+            try:
+                truth = cdr.plant_truth(data)
+            except cdr.CdrError as exc:  # recorded all the same: its stamp and number are readable
+                self.get_logger().error(f"{self.names[topic]}: state unreadable: {exc}", throttle_duration_sec=1.0)
+        self._record(topic, data, recv_ns, stamp_ns, seq, state_seq, failure, truth)
+
+    def _record(self, topic: str, data: bytes, recv_ns: int, stamp_ns: int, seq: int, state_seq: int, failure: str,
+                truth: tuple[float, ...] | None) -> None:
+        """Audit and write one message read; ``truth``: a sample's true state, while no divergence is in."""
         self._audit_source(topic)
         if topic in self.audits:
             if not self.audits[topic].add(seq):
                 return  # a retransmission, recorded once
             answered = seq if topic == topics.STATE else state_seq
-            if topic == topics.STATE and self.diverged is None:
-                self._watch_divergence(seq, data)
+            if truth is not None:
+                self._watch_divergence(seq, truth)
             self.answered[topic] = max(self.answered[topic], answered)
             if failure:
                 self.failure = failure
@@ -351,12 +366,7 @@ class RecorderNode(common.StackNode):
                                                   or self.stops or self.diverged is not None) and self._complete():
             self.finished = self.completed = True
 
-    def _watch_divergence(self, seq: int, data: bytes) -> None:
-        try:
-            truth = cdr.plant_truth(data)
-        except cdr.CdrError as exc:
-            self.get_logger().error(f"{self.names[topics.STATE]}: state unreadable: {exc}", throttle_duration_sec=1.0)
-            return
+    def _watch_divergence(self, seq: int, truth: tuple[float, ...]) -> None:
         if len(truth) != len(self.cfg.plant.k_c) or self.inside(truth):
             return  # inside, or a state of another length: the input gates name that one
         gone = divergence(seq * self.cfg.dt_s, truth, self.cfg.plant.k_c)
@@ -482,6 +492,37 @@ def _order_ns(item: tuple[int, int, str, bytes, int]) -> int:
 #: the recorded topics whose messages start with a std_msgs/Header (or are a Clock)
 _STAMPED = frozenset({topics.STATE, topics.ESTIMATE, topics.COMMAND, topics.STATUS, topics.DIAGNOSTICS,
                       topics.CLOCK, topics.JOINT_STATES})
+
+
+def read_fields(topic: str, data: bytes, audited: bool) -> tuple[int, int, int, str]:
+    """``(stamp_ns, seq, state_seq, failure)`` the recorder reads of a message's bytes; -1 and "" where none.
+
+    Read from the CDR: deserializing each status was an eighth of the recorder's time.
+    ``audited``: a loop topic, whose header carries our sequence numbers. Raises
+    :class:`~.cdr.CdrError` on bytes of another layout.
+    """
+    if topic == topics.CLOCK:
+        return cdr.clock_ns(data), -1, -1, ""
+    if not audited:
+        return -1, -1, -1, ""
+    stamp_ns, seq, state_seq = cdr.stamp_and_seqs(data)
+    if topic == topics.STATE:
+        return stamp_ns, seq, -1, ""  # no state_seq in a PlantState
+    return stamp_ns, seq, state_seq, cdr.status_failure(data) if topic == topics.STATUS else ""
+
+
+def handed_fields(topic: str, msg: Any, audited: bool) -> tuple[int, int, int, str]:
+    """What :func:`read_fields` reads of the bytes, from the message object they encode (:class:`~.common.Tap`)."""
+    if topic == topics.CLOCK:
+        clock = msg.clock
+        return clock.sec * 1_000_000_000 + clock.nanosec, -1, -1, ""
+    if not audited:
+        return -1, -1, -1, ""
+    st = msg.header.stamp
+    stamp_ns = st.sec * 1_000_000_000 + st.nanosec
+    if topic == topics.STATE:
+        return stamp_ns, msg.seq, -1, ""
+    return stamp_ns, msg.seq, msg.state_seq, msg.failure if topic == topics.STATUS else ""
 
 
 def _sample_ns(topic: str, data: bytes) -> int:
