@@ -57,8 +57,8 @@ PATCHES = [
          "            self.handoff.sample(msg, self.q)  # the command first"),
     ]),
     ("sccdc_controller/sccdc_controller/nodes/controller_node.py", "controller", "class ControllerNode(", [
-        ("    def send(self, cmd: ControlCommand) -> None:\n        self.sink.publish(cmd)\n",
-         "    def send(self, cmd: ControlCommand) -> None:\n"
+        ("    def send(self, cmd: common.CommandOut) -> None:\n        self.sink.publish(cmd)\n",
+         "    def send(self, cmd: common.CommandOut) -> None:\n"
          "        _T.append((12, _tm.time_ns(), cmd.state_seq)); _dump('controller')\n"
          "        self.sink.publish(cmd)\n        _T.append((13, _tm.time_ns(), cmd.state_seq))\n"),
     ]),
