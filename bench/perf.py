@@ -377,9 +377,11 @@ def profile_composed(cycles: int = 5000) -> dict[str, Any]:
                          "calls_per_cycle": nc / cycles, "tottime_s": tt, "cumtime_s": ct})
     rows.sort(key=lambda r: -r["tottime_s"])
     top = rows[:10]
-    recorder = next((r for r in rows if "recorder_node.py" in r["function"] and "on_message" in r["function"]), None)
-    doc = {"cycles": cycles, "total_s": total, "top": top,
-           "recorder_on_message_cumtime_s": recorder["cumtime_s"] if recorder else None}
+    # the recorder's two entries (neither calls the other): what it is handed by the loop's
+    # publishers here (common.Tap) and what reaches its subscriptions (diagnostics, stops)
+    recorder = [r["cumtime_s"] for r in rows if "recorder_node.py" in r["function"]
+                and ("(on_handed)" in r["function"] or "(on_message)" in r["function"])]
+    doc = {"cycles": cycles, "total_s": total, "top": top, "recorder_cumtime_s": sum(recorder) if recorder else None}
     for r in top[:6]:
         print(f"   {r['function']}: {r['calls_per_cycle']:.1f} calls/cycle, {r['tottime_s']:.2f} s own "
               f"({100 * r['tottime_s'] / total:.0f} %)", flush=True)

@@ -166,10 +166,10 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
         for r in prof["top"]:
             L.append(f"| `{r['function']}` | {r['calls_per_cycle']:.1f} | {r['tottime_s']:.3f} | "
                      f"{100 * r['tottime_s'] / prof['total_s']:.0f} % |")
-        if prof.get("recorder_on_message_cumtime_s"):
-            L += ["", f"The recorder's callback (reading stamp and sequence numbers from the raw CDR at "
-                  f"their fixed offsets, auditing them, writing the bytes as they came) takes "
-                  f"{prof['recorder_on_message_cumtime_s']:.2f} s of it "
-                  f"({100 * prof['recorder_on_message_cumtime_s'] / prof['total_s']:.0f} %)."]
+        if prof.get("recorder_cumtime_s"):
+            L += ["", "The recorder (handed each loop message with the object it encodes, reading stamp and "
+                  "sequence numbers from its fields; auditing them, writing the bytes as they came) takes "
+                  f"{prof['recorder_cumtime_s']:.2f} s of it "
+                  f"({100 * prof['recorder_cumtime_s'] / prof['total_s']:.0f} %)."]
         L.append("")
     path.write_text("\n".join(L) + "\n", encoding="utf-8")
