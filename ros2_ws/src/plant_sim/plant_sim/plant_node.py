@@ -85,7 +85,7 @@ class PlantSimNode(common.StackNode):
         self.match = common.MatchGate(self, cfg, expected, recorder_ready=True)
         self.cmd_sub: Any
         if self.tap is not None and self.tap.by_call(topics.COMMAND, cfg):
-            # handed each command's bytes by the controller beside us (common.Tap), taken once its
+            # handed each command by the controller beside us (common.Tap), taken once its
             # call has returned: the command publishes the next sample, which would recurse
             self.tap.add_reader(topics.COMMAND, common.CallSoon(self, self.on_command_handed))
             self.cmd_sub = common.GraphWatch(self, topics.COMMAND)

@@ -74,7 +74,7 @@ class EsoNode(common.StackNode):
             self.state_sub = self.create_subscription(JointState, topics.JOINT_STATES, self.on_joint_state,
                                                       common.STACK_QOS)
         elif self.tap is not None and self.tap.by_call(topics.STATE, self.cfg):
-            # handed each sample's bytes by the plant beside us (common.Tap); the graph counts its publishers
+            # handed each sample by the plant beside us (common.Tap); the graph counts its publishers
             self.tap.add_reader(topics.STATE, self.on_state_handed)
             self.state_sub = common.GraphWatch(self, topics.STATE)
         elif handoff is not None and self.cfg.timing.mode == "realtime":
