@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import contextlib
 import json
 import math
 import os
@@ -957,6 +958,17 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
+def _kill_run(proc: subprocess.Popen[str]) -> None:
+    """SIGKILL a ``sccdc run`` that outlived its test, and its nodes first: killed alone, it would orphan them."""
+    import signal
+
+    for pid in _children(proc.pid):
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    proc.kill()
+    proc.wait()
+
+
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_a_signal_to_sccdc_run_stops_every_node_by_pid_and_keeps_the_bag(sig: str, tmp_path: Path) -> None:
     import os
@@ -988,7 +1000,7 @@ def test_a_signal_to_sccdc_run_stops_every_node_by_pid_and_keeps_the_bag(sig: st
         proc.wait(timeout=30)
     finally:
         if proc.poll() is None:
-            proc.kill()
+            _kill_run(proc)
     reader.join(timeout=5)
     text = "".join(err)
     assert proc.returncode == 128 + signum, text[-2000:]
@@ -1076,7 +1088,7 @@ def _run_with(tmp_path: Path, extra: list[str], act: Callable[[_Intruder], None]
         out = proc.communicate(timeout=60)[0]
     finally:
         if proc.poll() is None:
-            proc.kill()
+            _kill_run(proc)
         intruder.close()
     return proc.returncode, out, tmp_path / "out" / "bag"
 

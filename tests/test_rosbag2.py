@@ -229,13 +229,23 @@ def test_the_launch_files_run_ends_by_itself_and_its_bag_goes_through_report(tmp
         procs.append(subprocess.Popen([str(runner.executable(pkg, exe)), "--ros-args", "--params-file", str(short),
                                        "--params-file", str(files[label])], env=env, stdout=subprocess.DEVNULL,
                                       stderr=subprocess.DEVNULL))
+    hung: list[str] = []
     try:
         assert procs[0].wait(timeout=120) == 0  # the recorder stops by itself: the launch's end
     finally:
-        for p in procs[1:]:
-            p.terminate()
-        for p in procs[1:]:
-            p.wait(timeout=30)
+        # as launch ends the others: SIGTERM; a node still alive 30 s later is killed, so no
+        # test leaves a node behind (one that spun on after SIGTERM skewed every later run)
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                hung.append(Path(str(p.args[0])).name)
+                p.kill()
+                p.wait()
+    assert not hung, f"alive 30 s after SIGTERM, killed: {hung}"
     run = json.loads((bag / "run.json").read_text())
     assert run["ended"] == "complete" and run["config"] == str(short) and run["steps"] == 200
     out = tmp_path / "report"
