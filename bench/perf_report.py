@@ -74,7 +74,7 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           f"{e1['native_steps_per_s']:,.0f} steps/s, "
           f"{e1['native_steps_per_s'] / e1['solve_ivp_steps_per_s']:.1f}x.", ""]
     ros = doc["ros"]["results"]
-    L += ["## 4. ROS lockstep loop (cycles per second; medians, Example 1)", "",
+    L += ["## 4. ROS lockstep loop (cycles per second; medians of runs made in rounds of every case, Example 1)", "",
           "| executor | raw ring, 3 proc | loop, 3 proc | loop / ring | plant \\| ESO+controller | raw ring, 1 proc "
           "| composed | composed / 3 proc | composed / ring 1 proc |", "|---|---|---|---|---|---|---|---|---|"]
     for ex, r in ros.items():

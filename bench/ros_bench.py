@@ -7,7 +7,7 @@ estimate handed over by call and by topic, ``--handoff``); then EventsExecutor a
 every CPU polling when idle (the PM QoS request of ``realtime.cpu_dma_latency_us = 0``,
 held by the bench for ring and stack alike; skipped where not permitted). The stack's rate is its
 recorder's first-to-last-sample wall time (start-up excluded). Prints a table and writes
-``docs/bench-ros.json``. Medians of ``--repeats`` runs.
+``docs/bench-ros.json``. Medians of ``--repeats`` runs, made in rounds of every case once.
 """
 
 from __future__ import annotations
@@ -116,12 +116,20 @@ def main() -> int:
             # the loop it is compared with, as the machine's speed drifts over minutes
             each = ("bag.take_period_s=0",)
             cases.insert(2, ("stack_3proc_take_each", stack, ("", duration, executor, "call", each)))
-        for label, fn, fargs in cases:
-            runs = [fn(*fargs) for _ in range(args.repeats)]
-            row[label] = statistics.median(runs)
-            row[label + "_spread"] = max(runs) - min(runs)
+        # in rounds, each case once a round: this VM's speed drifts over minutes, and a ratio of
+        # two medians is fair only where both cases ran across the same minutes (all of one
+        # case's runs before the other's gave 0.79x in one run and 0.94x an hour earlier)
+        runs: dict[str, list[float]] = {label: [] for label, _, _ in cases}
+        for k in range(args.repeats):
+            for label, fn, fargs in cases:
+                runs[label].append(fn(*fargs))
+            print(f"{executor + ('+poll' if polling else ''):>11} round {k + 1} of {args.repeats}: "
+                  + ", ".join(f"{label} {r[-1]:.0f}" for label, r in runs.items()), flush=True)
+        for label, got in runs.items():
+            row[label] = statistics.median(got)
+            row[label + "_spread"] = max(got) - min(got)
             print(f"{executor + ('+poll' if polling else ''):>11} {label:<26} {row[label]:9.0f} cycles/s  (runs: "
-                  + ", ".join(f"{r:.0f}" for r in runs) + ")", flush=True)
+                  + ", ".join(f"{r:.0f}" for r in got) + ")", flush=True)
         row["stack_3proc_over_ring"] = row["stack_3proc"] / row["ring_3proc"]
         row["composed_over_3proc"] = row["stack_composed"] / row["stack_3proc"]
         row["composed_over_ring_1proc"] = row["stack_composed"] / row["ring_1proc"]
