@@ -118,7 +118,7 @@ def main() -> int:
             cases.insert(2, ("stack_3proc_take_each", stack, ("", duration, executor, "call", each)))
         # in rounds, each case once a round: this VM's speed drifts over minutes, and a ratio of
         # two medians is fair only where both cases ran across the same minutes (all of one
-        # case's runs before the other's gave 0.79x in one run and 0.94x an hour earlier)
+        # case's runs before the next's put a ratio's two sides minutes apart)
         runs: dict[str, list[float]] = {label: [] for label, _, _ in cases}
         for k in range(args.repeats):
             for label, fn, fargs in cases:
