@@ -518,8 +518,7 @@ def handed_fields(topic: str, msg: Any, audited: bool) -> tuple[int, int, int, s
         return clock.sec * 1_000_000_000 + clock.nanosec, -1, -1, ""
     if not audited:
         return -1, -1, -1, ""
-    st = msg.header.stamp
-    stamp_ns = st.sec * 1_000_000_000 + st.nanosec
+    stamp_ns = common.stamp_ns(msg)
     if topic == topics.STATE:
         return stamp_ns, msg.seq, -1, ""
     return stamp_ns, msg.seq, msg.state_seq, msg.failure if topic == topics.STATUS else ""
