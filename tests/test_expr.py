@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import pytest
 
@@ -50,6 +51,33 @@ def test_parser_accepts_the_whitelist_and_evaluates_like_math() -> None:
     want = (0.1 * x1**2 + math.sin(math.pi * t) - math.exp(-x1) / math.sqrt(2 + x1)
             + math.tanh(x1) * math.atan(t) + abs(-x1))
     assert fn((x1, t))[0] == pytest.approx(want, rel=1e-14)
+
+
+@pytest.mark.parametrize("text", ["0x1", "3*0b1", "0o7 + x1", "1_000*x1"])
+def test_numbers_not_written_in_decimal_are_refused_naming_the_spelling(text: str) -> None:
+    # Python reads "0x1" as the number 1; in a model it is far likelier a mistyped 0*x1
+    g = Graph()
+    with pytest.raises(ConfigError, match="not written in decimal") as err:
+        parse(text, g, _names(g, "x1"), "plant.G[0]")
+    assert "plant.G[0]" in str(err.value)
+
+
+@pytest.mark.parametrize("text, want", [("1e3*x1", 1e3 * 0.7), (".5*x1", 0.35), ("2.*x1", 1.4), ("1E-3", 1e-3),
+                                        ("(2)*x1", 1.4)])
+def test_decimal_spellings_of_numbers_are_read_as_python_reads_them(text: str, want: float) -> None:
+    g = Graph()
+    node = parse(text, g, _names(g, "x1"), "e")
+    assert compile_function(g, [node], (("x1",),))((0.7,))[0] == pytest.approx(want, rel=1e-15)
+
+
+@pytest.mark.parametrize("text", ["1if x1 else 2", "1_0x1", "x1 is 1"])
+def test_texts_the_python_parser_warns_of_raise_a_config_error_and_print_no_warning(text: str) -> None:
+    g = Graph()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a warning that escaped parse would fail the test here
+        with pytest.raises(ConfigError) as err:
+            parse(text, g, _names(g, "x1"), "plant.G[0]")
+    assert "plant.G[0]" in str(err.value)
 
 
 def test_exact_derivatives_agree_with_central_differences() -> None:

@@ -21,6 +21,8 @@ from __future__ import annotations
 import ast
 import keyword
 import math
+import re
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -359,6 +361,9 @@ _MATH_FUNCS: dict[str, Callable[[float], float]] = {
 #: chains are folded iteratively)
 MAX_DEPTH = 100
 MAX_LENGTH = 10_000
+# how a number is written in an expression: decimal only. Python's parser also reads 0x1, 0o7,
+# 0b1 and 1_000 as numbers, and "0x1" is one keystroke from 0*x1
+_DECIMAL = re.compile(r"(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 
 
 def parse(text: str, graph: Graph, names: Mapping[str, int], where: str) -> int:
@@ -388,8 +393,13 @@ def parse(text: str, graph: Graph, names: Mapping[str, int], where: str) -> int:
         raise ConfigError(f"{where}: expected an expression string, got {text!r:.100}")
     if len(text) > MAX_LENGTH:
         raise ConfigError(f"{where}: expression longer than {MAX_LENGTH} characters")
+    source = text.strip()
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        with warnings.catch_warnings():
+            # the parser warns of some texts ("1if x"), on stderr, where the user reads it as
+            # noise; as an error it is a SyntaxError, and a ConfigError naming the parameter
+            warnings.simplefilter("error", SyntaxWarning)
+            tree = ast.parse(source, mode="eval")
     except SyntaxError as exc:
         raise ConfigError(f"{where}: cannot parse {text[:200]!r}: {exc.msg}") from None
     except (RecursionError, MemoryError, ValueError) as exc:
@@ -428,6 +438,9 @@ def parse(text: str, graph: Graph, names: Mapping[str, int], where: str) -> int:
         if isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
                 raise fail(f"literal {node.value!r:.50} is not a real number")
+            spelled = ast.get_source_segment(source, node) or ""
+            if not _DECIMAL.fullmatch(spelled):
+                raise fail(f"the number {spelled[:50]!r} is not written in decimal (write numbers like 2, 0.5 or 1e-3)")
             try:
                 return graph.const(float(node.value))
             except OverflowError:
