@@ -99,6 +99,12 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
               f" With the recorder woken by each message (`bag.take_period_s = 0`, as it was until 2026-12-18) "
               f"instead of taking what arrived every 10 ms: {ev['stack_3proc_take_each']:.0f} cycles/s, "
               f"{ev['stack_3proc_take_each'] / ev['ring_3proc']:.2f}x." if "stack_3proc_take_each" in ev else ""),
+          *([f"- The plant beside one process of recorder, ESO and controller (`--compose recorder,eso,controller`): "
+             f"{ev['stack_recorder_eso_controller']:.0f} cycles/s, "
+             f"{ev['stack_recorder_eso_controller'] / ev['ring_3proc']:.2f}x the 3-process ring and "
+             f"{ev['stack_recorder_eso_controller'] / ev['stack_3proc']:.2f}x the loop of 3 processes + recorder "
+             "(only the state and `/clock` cross processes to the recorder; the estimate, command and status reach "
+             "it by call)."] if "stack_recorder_eso_controller" in ev else []),
           f"- Target: composed at least 0.5x the 1-process ring — "
           f"{_verdict(ev['composed_over_ring_1proc'] >= 0.5)} ({ev['composed_over_ring_1proc']:.2f}x).", ""]
     poll = ros.get("events, CPUs polling")

@@ -3,7 +3,8 @@
 Run: ``bin/sccdc-bench-ros``. For each executor, in one run: the raw three-hop ring
 (``bench/ring.py``) in three processes and in one, and the stack (``sccdc run`` on
 Example 1: 3 node processes + recorder, ``--compose eso,controller``, and ``--composed``, the last two with the
-estimate handed over by call and by topic, ``--handoff``); then EventsExecutor again with
+estimate handed over by call and by topic, ``--handoff``; with EventsExecutor also ``--compose
+recorder,eso,controller``); then EventsExecutor again with
 every CPU polling when idle (the PM QoS request of ``realtime.cpu_dma_latency_us = 0``,
 held by the bench for ring and stack alike; skipped where not permitted). The stack's rate is its
 recorder's first-to-last-sample wall time (start-up excluded). Prints a table and writes
@@ -116,6 +117,9 @@ def main() -> int:
             # the loop it is compared with, as the machine's speed drifts over minutes
             each = ("bag.take_period_s=0",)
             cases.insert(2, ("stack_3proc_take_each", stack, ("", duration, executor, "call", each)))
+            # the control process holding the recorder too: the estimate, command and status reach it by
+            # call, so only the state and /clock cross to it from the plant's process
+            cases.insert(5, ("stack_recorder_eso_controller", stack, ("recorder,eso,controller", duration, executor)))
         # in rounds, each case once a round: this VM's speed drifts over minutes, and a ratio of
         # two medians is fair only where both cases ran across the same minutes (all of one
         # case's runs before the next's put a ratio's two sides minutes apart)
