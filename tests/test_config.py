@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -85,6 +88,35 @@ def test_params_file_layout_merges_node_blocks_and_reads_yaml12_floats(tmp_path:
     cfg = cfgmod.load(path)
     assert cfg.dt_s == 1e-4
     assert cfg.controller.law == "fnrcdc"
+
+
+#: scalars PyYAML (YAML 1.1) and rcl's parameter parser once typed differently, and the usual ones
+_SPELLINGS = ("1:30", "1_000", "0b101", "0x10", "0X1f", "-0x10", "010", "-010", "08", "09.5", "yes", "on", "y",
+              "N", "False", "1e3", "1.5e4", "1e-4", "-2.", ".5", "+5", "0", "2026-12-19", "fast", ".inf")
+_RCL_PROBE = """
+import json, sys
+import rclpy
+from rclpy.node import Node
+rclpy.init(args=sys.argv)
+node = Node("probe", automatically_declare_parameters_from_overrides=True)
+print(json.dumps({n: [node.get_parameter(n).type_.name, repr(node.get_parameter(n).value)]
+                  for n in node._parameters if n.startswith("p")}))
+"""
+
+
+def test_params_file_scalars_are_typed_as_rcls_parser_types_them(tmp_path: Path) -> None:
+    # the nodes take their values from rcl's parser and the offline tools from ours: a scalar
+    # typed differently (PyYAML reads 1:30 as 90, rcl as a string) would run another loop
+    path = tmp_path / "p.yaml"
+    path.write_text("probe:\n  ros__parameters:\n" + "".join(f"    p{i}: {t}\n" for i, t in enumerate(_SPELLINGS)))
+    out = subprocess.run([sys.executable, "-c", _RCL_PROBE, "--ros-args", "--params-file", str(path)],
+                         capture_output=True, text=True, timeout=60, check=True).stdout
+    rcl = json.loads(out.strip().splitlines()[-1])
+    kinds = {"INTEGER": int, "DOUBLE": float, "BOOL": bool, "STRING": str}
+    for i, text in enumerate(_SPELLINGS):
+        kind, value = rcl[f"p{i}"]
+        ours = cfgmod.load_yaml(text, "p")
+        assert type(ours) is kinds[kind] and repr(ours) == value, (text, kind, value, ours)
 
 
 def test_conflicting_node_blocks_are_refused(tmp_path: Path) -> None:

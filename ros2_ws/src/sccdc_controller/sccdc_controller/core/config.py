@@ -365,17 +365,48 @@ def declaration(name: str) -> Param:
 # YAML with budgets
 # ------------------------------------------------------------------------------------
 class _Loader(yaml.SafeLoader):
-    """Safe YAML with YAML 1.2 floats: ``1e-6`` is a number, as in ROS 2's own parser.
+    """Safe YAML that reads a scalar as rcl's parameter parser reads it.
 
-    PyYAML follows YAML 1.1, which reads an exponent without a dot as a string.
+    The nodes take their values from rcl's parser (``--params-file``), the offline tools from
+    this one, and a scalar that the two typed differently would run a different loop offline.
+    PyYAML follows YAML 1.1: it reads ``1e-6`` (an exponent without a dot) as a string, and
+    ``1:30`` (sexagesimal, 90), ``1_000``, ``0b101`` as integers and ``2026-12-19`` as a date,
+    where rcl reads a number in ``1e-6`` and strings in the others. Here the numbers are rcl's:
+    integers in decimal, octal (``010``) or hexadecimal, floats as ``strtod`` reads them in
+    decimal, and YAML's ``.inf``/``.nan``; booleans add rcl's ``y``/``n``; no timestamps.
     """
 
 
+# the resolvers PyYAML keeps per first character, less the ones replaced below
+_Loader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in resolvers
+            if tag not in ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float", "tag:yaml.org,2002:timestamp")]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_Loader.add_implicit_resolver("tag:yaml.org,2002:bool", re.compile(r"^(?:y|Y|n|N)$"), list("yYnN"))
+# integers before floats: "010" is both, and rcl's strtoll takes it first (8, octal)
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:int", re.compile(r"^[-+]?(?:0|[1-9][0-9]*|0[0-7]+|0[xX][0-9a-fA-F]+)$"),
+    list("-+0123456789"))
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:\d+\.?\d*|\.\d+)[eE][-+]?\d+$"),
-    list("-+0123456789."),
-)
+    re.compile(r"^(?:[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"),
+    list("-+0123456789."))
+
+
+def _construct_int(loader: yaml.SafeLoader, node: yaml.Node) -> int:
+    text = str(loader.construct_scalar(node))  # type: ignore[arg-type]
+    sign, digits = (-1, text[1:]) if text[0] == "-" else (1, text.lstrip("+"))
+    if digits[:2] in ("0x", "0X"):
+        return sign * int(digits[2:], 16)
+    return sign * int(digits, 8 if len(digits) > 1 and digits[0] == "0" else 10)
+
+
+def _construct_bool(loader: yaml.SafeLoader, node: yaml.Node) -> bool:
+    return str(loader.construct_scalar(node)).lower() in ("y", "yes", "true", "on")  # type: ignore[arg-type]
+
+
+_Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+_Loader.add_constructor("tag:yaml.org,2002:bool", _construct_bool)
 
 
 def _check_tree(root: yaml.Node, where: str) -> None:
