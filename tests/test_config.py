@@ -99,8 +99,7 @@ import rclpy
 from rclpy.node import Node
 rclpy.init(args=sys.argv)
 node = Node("probe", automatically_declare_parameters_from_overrides=True)
-print(json.dumps({n: [node.get_parameter(n).type_.name, repr(node.get_parameter(n).value)]
-                  for n in node._parameters if n.startswith("p")}))
+print(json.dumps({n: [p.type_.name, repr(p.value)] for n, p in node.get_parameters_by_prefix("probe").items()}))
 """
 
 
@@ -108,7 +107,8 @@ def test_params_file_scalars_are_typed_as_rcls_parser_types_them(tmp_path: Path)
     # the nodes take their values from rcl's parser and the offline tools from ours: a scalar
     # typed differently (PyYAML reads 1:30 as 90, rcl as a string) would run another loop
     path = tmp_path / "p.yaml"
-    path.write_text("probe:\n  ros__parameters:\n" + "".join(f"    p{i}: {t}\n" for i, t in enumerate(_SPELLINGS)))
+    path.write_text("probe:\n  ros__parameters:\n    probe:\n"
+                    + "".join(f"      p{i}: {t}\n" for i, t in enumerate(_SPELLINGS)))
     out = subprocess.run([sys.executable, "-c", _RCL_PROBE, "--ros-args", "--params-file", str(path)],
                          capture_output=True, text=True, timeout=60, check=True).stdout
     rcl = json.loads(out.strip().splitlines()[-1])
