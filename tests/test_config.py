@@ -92,7 +92,8 @@ def test_params_file_layout_merges_node_blocks_and_reads_yaml12_floats(tmp_path:
 
 #: scalars PyYAML (YAML 1.1) and rcl's parameter parser once typed differently, and the usual ones
 _SPELLINGS = ("1:30", "1_000", "0b101", "0x10", "0X1f", "-0x10", "010", "-010", "08", "09.5", "yes", "on", "y",
-              "N", "False", "1e3", "1.5e4", "1e-4", "-2.", ".5", "+5", "0", "2026-12-19", "fast", ".inf")
+              "N", "False", "1e3", "1.5e4", "1e-4", "-2.", ".5", "+5", "0", "2026-12-19", "fast", ".inf", "-.inf",
+              "0x1p3", "0x1.8", "inf", "-Infinity", "nan", "info")
 _RCL_PROBE = """
 import json, sys
 import rclpy

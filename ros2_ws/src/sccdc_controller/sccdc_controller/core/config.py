@@ -372,8 +372,9 @@ class _Loader(yaml.SafeLoader):
     PyYAML follows YAML 1.1: it reads ``1e-6`` (an exponent without a dot) as a string, and
     ``1:30`` (sexagesimal, 90), ``1_000``, ``0b101`` as integers and ``2026-12-19`` as a date,
     where rcl reads a number in ``1e-6`` and strings in the others. Here the numbers are rcl's:
-    integers in decimal, octal (``010``) or hexadecimal, floats as ``strtod`` reads them in
-    decimal, and YAML's ``.inf``/``.nan``; booleans add rcl's ``y``/``n``; no timestamps.
+    integers in decimal, octal (``010``) or hexadecimal, floats as ``strtod`` reads them
+    (decimal, hexadecimal ``0x1p3``, ``inf``, ``nan``) and YAML's ``.inf``/``.nan``; booleans
+    add rcl's ``y``/``n``; no timestamps. (``null`` and ``~`` stay None, where rcl reads strings.)
     """
 
 
@@ -389,8 +390,11 @@ _Loader.add_implicit_resolver(
     list("-+0123456789"))
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
-    re.compile(r"^(?:[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"),
-    list("-+0123456789."))
+    re.compile(r"^(?:[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"  # decimal
+               r"|[-+]?0[xX](?:[0-9a-fA-F]+(?:\.[0-9a-fA-F]*)?|\.[0-9a-fA-F]+)(?:[pP][-+]?[0-9]+)?"  # strtod's hex
+               r"|[-+]?(?:[iI][nN][fF](?:[iI][nN][iI][tT][yY])?|[nN][aA][nN])"  # strtod's words
+               r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"),  # YAML's
+    list("-+0123456789.iInN"))
 
 
 def _construct_int(loader: yaml.SafeLoader, node: yaml.Node) -> int:
@@ -401,12 +405,23 @@ def _construct_int(loader: yaml.SafeLoader, node: yaml.Node) -> int:
     return sign * int(digits, 8 if len(digits) > 1 and digits[0] == "0" else 10)
 
 
+def _construct_float(loader: yaml.SafeLoader, node: yaml.Node) -> float:
+    text = str(loader.construct_scalar(node))  # type: ignore[arg-type]
+    if "x" in text or "X" in text:
+        return float.fromhex(text)
+    body = text.lstrip("+-")
+    if body[:1] == "." and body[1:2].isalpha():  # YAML's .inf and .nan: Python's float reads inf and nan
+        text = text.replace(".", "", 1)
+    return float(text)
+
+
 def _construct_bool(loader: yaml.SafeLoader, node: yaml.Node) -> bool:
     return str(loader.construct_scalar(node)).lower() in ("y", "yes", "true", "on")  # type: ignore[arg-type]
 
 
 _Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 _Loader.add_constructor("tag:yaml.org,2002:bool", _construct_bool)
+_Loader.add_constructor("tag:yaml.org,2002:float", _construct_float)
 
 
 def _check_tree(root: yaml.Node, where: str) -> None:
