@@ -12,7 +12,7 @@ import pytest
 from sccdc_controller.core import config as cfgmod
 from sccdc_controller.core.errors import ConfigError
 from sccdc_controller.core.simulate import build_loop
-from sccdc_controller.examples import chain_params, make_config
+from sccdc_controller.examples import chain_params, make_config, params_yaml
 
 from conftest import EXAMPLES, ROOT
 
@@ -118,6 +118,14 @@ def test_params_file_scalars_are_typed_as_rcls_parser_types_them(tmp_path: Path)
         kind, value = rcl[f"p{i}"]
         ours = cfgmod.load_yaml(text, "p")
         assert type(ours) is kinds[kind] and repr(ours) == value, (text, kind, value, ours)
+
+
+def test_a_params_file_written_by_params_yaml_reads_back_as_written() -> None:
+    # YAML 1.1's writer left 1e3, y and nan unquoted, which the reader types as a number and a boolean
+    values = {"reference.x1d": "1e-1", "plant.mu": [*_SPELLINGS, 1e-5, 3, float("inf"), True],
+              "plant.G": ["a*x1", "0.5"]}
+    read = cfgmod.parse_params_text(params_yaml(values), "<written>")
+    assert repr(read) == repr(values)
 
 
 def test_conflicting_node_blocks_are_refused(tmp_path: Path) -> None:

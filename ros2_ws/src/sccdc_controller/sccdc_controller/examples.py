@@ -48,8 +48,6 @@ def make_config(params: dict[str, Any]) -> cfgmod.Config:
 
 def params_yaml(params: dict[str, Any], header: str = "") -> str:
     """``params`` (dotted names) as a ROS 2 params file, the layout every tool reads."""
-    import yaml
-
     tree: dict[str, Any] = {}
     for name, value in params.items():
         node = tree
@@ -57,5 +55,5 @@ def params_yaml(params: dict[str, Any], header: str = "") -> str:
         for p in parents:
             node = node.setdefault(p, {})
         node[leaf] = value
-    body = yaml.safe_dump({"/**": {"ros__parameters": tree}}, sort_keys=False, default_flow_style=None)
+    body = cfgmod.dump_yaml({"/**": {"ros__parameters": tree}})
     return "".join(f"# {line}\n" for line in header.splitlines()) + body

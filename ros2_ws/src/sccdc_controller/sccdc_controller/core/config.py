@@ -424,6 +424,24 @@ _Loader.add_constructor("tag:yaml.org,2002:bool", _construct_bool)
 _Loader.add_constructor("tag:yaml.org,2002:float", _construct_float)
 
 
+class _Dumper(yaml.SafeDumper):
+    """Safe YAML that writes what :class:`_Loader` (and rcl) read back as written.
+
+    The emitter writes a string plain only where its resolvers read it back as a string;
+    SafeDumper's are YAML 1.1's, so it wrote ``1e3`` or ``y`` plain, which are read as a
+    number and a boolean here. With the loader's resolvers such strings are quoted.
+    """
+
+
+# the same dict, not a copy: what the loader reads as another type, the dumper must quote
+_Dumper.yaml_implicit_resolvers = _Loader.yaml_implicit_resolvers
+
+
+def dump_yaml(doc: Any) -> str:
+    """``doc`` as block YAML (lists in flow style) that :func:`load_yaml` and rcl read back as ``doc``."""
+    return yaml.dump(doc, Dumper=_Dumper, sort_keys=False, default_flow_style=None)
+
+
 def _check_tree(root: yaml.Node, where: str) -> None:
     """Refuse recursive aliases, duplicate keys, deep nesting and large expansions."""
     sizes: dict[int, int] = {}
