@@ -93,7 +93,11 @@ def test_params_file_layout_merges_node_blocks_and_reads_yaml12_floats(tmp_path:
 #: scalars PyYAML (YAML 1.1) and rcl's parameter parser once typed differently, and the usual ones
 _SPELLINGS = ("1:30", "1_000", "0b101", "0x10", "0X1f", "-0x10", "010", "-010", "08", "09.5", "yes", "on", "y",
               "N", "False", "1e3", "1.5e4", "1e-4", "-2.", ".5", "+5", "0", "2026-12-19", "fast", ".inf", "-.inf",
-              "0x1p3", "0x1.8", "inf", "-Infinity", "nan", "info")
+              "0x1p3", "0x1.8", "inf", "-Infinity", "nan", "info",
+              # beyond int64 (rcl's strtod then reads the text) and out of the doubles' range (a string)
+              "12345678901234567890", "9223372036854775808", "-9223372036854775808", "0xffffffffffffffffffff",
+              "0777777777777777777777777", "1" * 400, "1e99999", "-1e99999", "0x1p99999", "1e-310", "1e-400",
+              "0x1p-99999", "0.0e-999", "0e5", "2.2250738585072014e-308", "0x1p-1074")
 _RCL_PROBE = """
 import json, sys
 import rclpy

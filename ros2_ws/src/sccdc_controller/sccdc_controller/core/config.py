@@ -24,6 +24,7 @@ import difflib
 import json
 import math
 import re
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -397,22 +398,47 @@ _Loader.add_implicit_resolver(
     list("-+0123456789.iInN"))
 
 
-def _construct_int(loader: yaml.SafeLoader, node: yaml.Node) -> int:
-    text = str(loader.construct_scalar(node))  # type: ignore[arg-type]
-    sign, digits = (-1, text[1:]) if text[0] == "-" else (1, text.lstrip("+"))
-    if digits[:2] in ("0x", "0X"):
-        return sign * int(digits[2:], 16)
-    return sign * int(digits, 8 if len(digits) > 1 and digits[0] == "0" else 10)
+def _strtod(text: str) -> float | str:
+    """``text`` as rcl reads a number with ``strtod``: a float, or ``text`` itself where it is out of range.
 
-
-def _construct_float(loader: yaml.SafeLoader, node: yaml.Node) -> float:
-    text = str(loader.construct_scalar(node))  # type: ignore[arg-type]
-    if "x" in text or "X" in text:
-        return float.fromhex(text)
+    rcl keeps a scalar as a string where ``strtod`` reports ERANGE: beyond the doubles
+    (``1e99999``), or a nonzero number that rounds to zero or below the normal doubles
+    (``1e-400``, ``1e-310``; a hexadecimal one only where it rounds to zero).
+    """
     body = text.lstrip("+-")
     if body[:1] == "." and body[1:2].isalpha():  # YAML's .inf and .nan: Python's float reads inf and nan
-        text = text.replace(".", "", 1)
-    return float(text)
+        return float(text.replace(".", "", 1))
+    if body[:1].isalpha():  # strtod's inf, infinity, nan
+        return float(text)
+    hexadecimal = body[:2] in ("0x", "0X")
+    try:
+        value = float.fromhex(text) if hexadecimal else float(text)
+    except OverflowError:
+        return text
+    mantissa = body[2:].split("p")[0].split("P")[0] if hexadecimal else body.split("e")[0].split("E")[0]
+    nonzero = any(c not in "0." for c in mantissa)
+    if math.isinf(value) or (nonzero and (value == 0.0 or (not hexadecimal and abs(value) < sys.float_info.min))):
+        return text
+    return value
+
+
+def _construct_int(loader: yaml.SafeLoader, node: yaml.Node) -> int | float | str:
+    text = str(loader.construct_scalar(node))  # type: ignore[arg-type]
+    sign, digits = (-1, text[1:]) if text[0] == "-" else (1, text.lstrip("+"))
+    # beyond int64 rcl's strtoll gives up and strtod reads the text (an octal one as decimal);
+    # the length check first keeps int() from Python's limit on long decimal strings
+    if len(digits) <= 25:
+        if digits[:2] in ("0x", "0X"):
+            value = sign * int(digits[2:], 16)
+        else:
+            value = sign * int(digits, 8 if len(digits) > 1 and digits[0] == "0" else 10)
+        if -(2**63) <= value < 2**63:
+            return value
+    return _strtod(text)
+
+
+def _construct_float(loader: yaml.SafeLoader, node: yaml.Node) -> float | str:
+    return _strtod(str(loader.construct_scalar(node)))  # type: ignore[arg-type]
 
 
 def _construct_bool(loader: yaml.SafeLoader, node: yaml.Node) -> bool:
