@@ -282,8 +282,9 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
             runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", cycles * dt_s, dt_s, bag, sets,
                              composed=False, quiet=True, stall_s=60.0, compose=compose, handoff=handoff)
         except RunError as exc:  # a row that could not finish is a result too; the other rows still run
-            reason = str(exc).splitlines()[0]
-            print(f"   failed: {reason}", flush=True)
+            # the row keeps the reason, the log also each process's last lines: which node went quiet
+            reason, *tails = str(exc).splitlines()
+            print(f"   failed: {reason}", *(f"     {line}" for line in tails), sep="\n", flush=True)
             return {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, "handoff": handoff,
                     "failed": reason}
         rt = analysis.realtime_section(bag, dt_s)
