@@ -1315,10 +1315,10 @@ def test_a_set_the_nodes_did_not_run_with_fails_the_run_naming_it() -> None:
 def test_string_overrides_reach_a_node_as_strings_whatever_they_look_like(ros_context: Any) -> None:
     # rcl reads -p text as YAML and keeps the file's value where the type differs
     config = EXAMPLES / "example1.yaml"
-    from sccdc_controller.launching import as_ros_text
+    from sccdc_controller.core.config import yaml_text
 
     # as run_stack passes them: --set values, and the run's own (a bag path "123")
-    args = runner.ros_args(str(config), ["controller.law=rfc"], {"bag.path": as_ros_text("123")})
+    args = runner.ros_args(str(config), ["controller.law=rfc"], {"bag.path": yaml_text("123")})
     rclpy.init(args=["test", *args])
     node = rclpy.create_node("probe", automatically_declare_parameters_from_overrides=True)
     try:

@@ -9,7 +9,6 @@ shuts the launch down when it does, as ``sccdc run`` stops its processes.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -30,13 +29,3 @@ def stack_overrides(config: str | Path, law: str | None, bag: str | Path, *, dur
     recorder = dict(common, **{"bag.path": str(bag), "bag.expect_samples": cfg.steps + 1, "bag.storage": storage})
     return common, recorder
 
-
-def as_ros_text(value: Any) -> str:
-    """A typed override as ``-p NAME:=TEXT`` text (ROS reads YAML there)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)  # a path such as "123" stays a string (JSON strings are YAML)
-    return str(value)

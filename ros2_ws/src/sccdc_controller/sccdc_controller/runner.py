@@ -37,7 +37,7 @@ from .core.errors import (
     RunError,
     RunInterruptedError,
 )
-from .launching import as_ros_text, stack_overrides
+from .launching import stack_overrides
 
 EXECUTABLES = {
     "recorder": ("sccdc_controller", "recorder_node"),
@@ -227,15 +227,13 @@ def _ros_value(name: str, value: Any) -> str:
     """
     kind = cfgmod.declaration(name).kind
     if kind == "double" and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return repr(float(value))
-    if kind == "double_array" and isinstance(value, list):
-        return "[" + ", ".join(repr(float(v)) for v in value) + "]"
+        value = float(value)
+    elif kind == "double_array" and isinstance(value, list):
+        value = [float(v) for v in value]
     # rcl reads the text as YAML and silently keeps the params file's value where the type
-    # differs: an expression "1" read as an integer would never reach the node. Strings go
-    # quoted (here and in as_ros_text): JSON strings are YAML double-quoted scalars.
-    if kind == "string_array" and isinstance(value, list) and all(isinstance(v, str) for v in value):
-        return json.dumps(value)
-    return as_ros_text(value)
+    # differs: an expression "1" read as an integer would never reach the node; yaml_text
+    # quotes every string
+    return cfgmod.yaml_text(value)
 
 
 def ros_args(config: str, sets: list[str], extra: dict[str, Any], namespace: str = "") -> list[str]:
@@ -300,8 +298,8 @@ def _refuse_contradicted_sets(config: str, sets: list[str], owned: dict[str, Any
     asked = cfgmod.load(config, sets).params
     for name in sorted(named & set(owned)):
         if asked[name] != owned[name]:
-            raise InputError(f"--set {name}={as_ros_text(asked[name])}: this run sets {name} = "
-                             f"{as_ros_text(owned[name])} itself (from its options and layout: --handoff, "
+            raise InputError(f"--set {name}={json.dumps(asked[name])}: this run sets {name} = "
+                             f"{json.dumps(owned[name])} itself (from its options and layout: --handoff, "
                              "--compose/--composed, --supervisor, --bag, --storage, --duration, --controller); "
                              "valid here: that value, or leave it unset")
 
@@ -363,8 +361,8 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
     typed["compose.handoff"] = rec_typed["compose.handoff"] = shared
     _refuse_contradicted_sets(config, sets, {**typed, **rec_typed})
     _refuse_unreachable_sets(config, sets)
-    common_extra = {k: as_ros_text(v) for k, v in typed.items()}
-    rec_extra = {k: as_ros_text(v) for k, v in rec_typed.items()}
+    common_extra = {k: cfgmod.yaml_text(v) for k, v in typed.items()}
+    rec_extra = {k: cfgmod.yaml_text(v) for k, v in rec_typed.items()}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     if os.environ.get("SCCDC_DOMAIN_PER_RUN") == "1":
         # a domain of this run's own: a second run on this host (or a test) cannot cross-talk

@@ -1044,7 +1044,13 @@ def from_text(text: str, where: str, sets: Sequence[str] = ()) -> Config:
 _KEY_LINE = re.compile(r"^(?P<indent>\s*)(?P<key>[^\s#:][^:#]*?):(?P<rest>.*)$")
 
 
-def _yaml_value(value: Any) -> str:
+def yaml_text(value: Any) -> str:
+    """A typed value as the YAML text that rcl's parser and :func:`load` read back as that value.
+
+    For a params file and for ``-p NAME:=TEXT`` alike (ROS reads YAML there too): strings
+    are JSON-quoted (JSON strings are YAML double-quoted scalars), so a path such as
+    ``"123"`` stays a string; ConfigError for what no parameter holds.
+    """
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (int, float)):
@@ -1052,7 +1058,7 @@ def _yaml_value(value: Any) -> str:
     if isinstance(value, str):
         return json.dumps(value)
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_yaml_value(v) for v in value) + "]"
+        return "[" + ", ".join(yaml_text(v) for v in value) + "]"
     raise ConfigError(f"cannot write {value!r:.100} into a params file")
 
 
@@ -1103,7 +1109,7 @@ def rewrite_params_text(text: str, values: Mapping[str, Any], where: str = "<par
             assert m is not None
             rest = m.group("rest")
             comment = rest[rest.index("#"):] if "#" in rest and not rest.strip().startswith(("'", '"')) else ""
-            out[line_no] = (f"{m.group('indent')}{m.group('key')}: {_yaml_value(value)}"
+            out[line_no] = (f"{m.group('indent')}{m.group('key')}: {yaml_text(value)}"
                             + (f"  {comment}" if comment else ""))
             continue
         parts = name.split(".")
@@ -1112,7 +1118,7 @@ def rewrite_params_text(text: str, values: Mapping[str, Any], where: str = "<par
         at = ends[parent] if parent in ends else where_is[""]
         base = len(lines[where_is[parent]]) - len(lines[where_is[parent]].lstrip()) + 2
         new = [" " * (base + 2 * j) + f"{key}:" for j, key in enumerate(parts[depth:-1])]
-        new.append(" " * (base + 2 * (len(parts) - depth - 1)) + f"{parts[-1]}: {_yaml_value(value)}")
+        new.append(" " * (base + 2 * (len(parts) - depth - 1)) + f"{parts[-1]}: {yaml_text(value)}")
         inserts.setdefault(at, []).extend(new)
     for at in sorted(inserts, reverse=True):
         out[at + 1:at + 1] = inserts[at]
