@@ -79,3 +79,10 @@ def spin_until(executor: Any, done: Any, timeout_s: float = 10.0) -> None:
     while not done():
         assert time.monotonic() < end, "timed out waiting for the node"
         executor.spin_once(timeout_sec=0.01)
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    # the tests that SIGKILL a node on purpose leave its shared-memory files in /dev/shm
+    from sccdc_controller import shm
+
+    print(f"\n{shm.clean_zombies()}")

@@ -969,6 +969,66 @@ def _kill_run(proc: subprocess.Popen[str]) -> None:
     proc.wait()
 
 
+_PARTICIPANT_THAT_IGNORES_SIGINT = """
+import signal, time, rclpy
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # a teardown that hangs, as far as the runner can tell
+rclpy.init()
+node = rclpy.create_node("shm_probe")
+print("up", flush=True)
+time.sleep(60)
+"""
+
+
+def _fastdds_shm_files() -> set[str]:
+    return {f for f in os.listdir("/dev/shm") if "fastrtps" in f} if os.path.isdir("/dev/shm") else set()
+
+
+def test_a_process_the_runner_kills_leaves_no_shared_memory_files_behind() -> None:
+    # the participant's files are told apart from others' on this host by the listing before it started
+    before = _fastdds_shm_files()
+    group = runner.ProcessGroup(quiet=True)
+    proc = group.start("probe", [sys.executable, "-c", _PARTICIPANT_THAT_IGNORES_SIGINT], dict(os.environ))
+    deadline = time.monotonic() + 20.0
+    while not any(line == "[probe] up" for line in group.log):
+        assert time.monotonic() < deadline and proc.popen.poll() is None, "\n".join(group.log)
+        time.sleep(0.05)
+    own = _fastdds_shm_files() - before
+    if not own:
+        pytest.skip("this participant made no shared-memory files (no SHM transport here)")
+    codes = group.stop(grace_s=0.5)
+    assert codes["probe"] == -9  # it was killed, so it removed nothing itself
+    left = own & _fastdds_shm_files()
+    assert not left, f"left in /dev/shm: {sorted(left)}"
+
+
+def test_fastdds_shm_clean_removes_unlocked_files_and_keeps_the_locked_ones() -> None:
+    import fcntl
+
+    from sccdc_controller import shm
+
+    # a segment of a dead process (its lock file unlocked) and one of a live one (locked);
+    # the names follow Fast DDS's pattern, the ids are this test's own
+    ident = f"{os.getpid():08x}{int(time.time() * 1e3) & 0xFFFFFFFF:08x}"[-16:]
+    dead, live = f"fastrtps_{ident[:-1]}a", f"fastrtps_{ident[:-1]}b"
+    shm_dir = Path("/dev/shm")
+    if not shm_dir.is_dir():
+        pytest.skip("no /dev/shm")
+    for name in (dead, live):
+        (shm_dir / name).write_bytes(b"")
+        (shm_dir / f"{name}_el").write_bytes(b"")
+    try:
+        with open(shm_dir / f"{live}_el", "ab") as held:
+            fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            said = shm.clean_zombies()
+            assert not (shm_dir / dead).exists() and not (shm_dir / f"{dead}_el").exists(), said
+            assert (shm_dir / live).exists() and (shm_dir / f"{live}_el").exists(), said
+            assert "zombie segments cleaned" in said
+    finally:
+        for name in (dead, live):
+            for f in (shm_dir / name, shm_dir / f"{name}_el"):
+                f.unlink(missing_ok=True)
+
+
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_a_signal_to_sccdc_run_stops_every_node_by_pid_and_keeps_the_bag(sig: str, tmp_path: Path) -> None:
     import os

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from . import bags
+from . import bags, shm
 from .core import config as cfgmod
 from .core.errors import (
     EXIT_BAD_RESULT,
@@ -216,6 +216,9 @@ class ProcessGroup:
                 print(f"[{name}] had decided exit code {self.decided[name]} before its teardown hung; kept",
                       file=sys.stderr)
                 codes[name] = self.decided[name]
+        if killed or any(p.popen.returncode < 0 for p in self.procs):
+            # a process ended by a signal left its shared-memory files behind (sccdc_controller.shm)
+            print(f"[sccdc] {shm.clean_zombies()}", file=sys.stderr)
         return codes
 
 
