@@ -1,0 +1,156 @@
+"""How often a pinned real-time run never starts, and the threads of its processes when it does not (not a test).
+
+Run: ``python bench/start_stall.py --runs 100`` (after ``. bin/env.sh``; about 10 s a run).
+Each run is the perf suite's 1 kHz row, short: Example 2, plant | ESO+controller |
+recorder, pinned, SCHED_FIFO 50, CPUs polling (``bench/perf.py``'s ``PINNED``), for
+``--duration-s``, after ``--idle-s`` with nothing running. A run that shows no progress
+for ``--stall-s`` is a stall. Before the runner stops it, a watcher thread takes a
+snapshot of every thread of the run's processes from ``/proc`` twice, one second apart:
+name, state, scheduling policy and priority, CPU time used in between, kernel wait
+channel. A thread that keeps running at SCHED_FIFO while the others wait is the one to
+look at. Prints a line per run and, at the end, one JSON document (``--json`` writes it too).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from perf import PINNED
+from rt_probe import bounded
+
+from sccdc_controller.core.errors import SccdcError
+
+ROOT = Path(__file__).resolve().parents[1]
+_POLICY = {0: "OTHER", 1: "FIFO", 2: "RR", 3: "BATCH", 5: "IDLE"}
+
+
+def _children() -> list[int]:
+    """This process's child processes (the run's nodes: the runner starts them)."""
+    me, out = os.getpid(), []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == me:
+                out.append(int(entry))
+    return out
+
+
+def _threads(pid: int) -> dict[int, dict[str, Any]]:
+    rows: dict[int, dict[str, Any]] = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        base = f"/proc/{pid}/task/{tid}"
+        try:
+            fields = Path(f"{base}/stat").read_text().rsplit(")", 1)[1].split()
+            rows[int(tid)] = {"name": Path(f"{base}/comm").read_text().strip(), "state": fields[0],
+                              "cpu_ticks": int(fields[11]) + int(fields[12]), "cpu": int(fields[36]),
+                              "rt_priority": int(fields[37]), "policy": _POLICY.get(int(fields[38]), fields[38]),
+                              "wchan": Path(f"{base}/wchan").read_text().strip()}
+        except OSError:
+            continue  # a thread that ended meanwhile
+    return rows
+
+
+def snapshot() -> dict[str, list[dict[str, Any]]]:
+    """Every thread of every child process, its CPU time over one second."""
+    pids = _children()
+    first = {pid: _threads(pid) for pid in pids if os.path.isdir(f"/proc/{pid}")}
+    time.sleep(1.0)
+    out: dict[str, list[dict[str, Any]]] = {}
+    for pid, before in first.items():
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        name = " ".join(Path(c.decode()).name if i == 0 else c.decode() for i, c in enumerate(cmd[:4]))
+        out[f"{pid} {name}"] = [{"tid": tid, **row, "cpu_ticks_in_1s": row["cpu_ticks"] - before[tid]["cpu_ticks"]}
+                                for tid, row in _threads(pid).items() if tid in before]
+    return out
+
+
+def one_run(duration_s: float, stall_s: float, watch_after_s: float) -> dict[str, Any]:
+    from sccdc_controller import runner
+    from sccdc_controller.core.errors import RunError
+
+    seen: dict[str, Any] = {}
+    done = threading.Event()
+
+    def watch() -> None:
+        if not done.wait(watch_after_s):
+            seen.update(snapshot())
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory() as tmp:
+        sets = ["timing.mode=realtime", "dt_s=0.001", "plant.x0=[0.0,1.5708,0.0]", *PINNED]
+        watcher.start()
+        try:
+            runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", duration_s, 1e-3, Path(tmp) / "bag",
+                             sets, composed=False, quiet=True, stall_s=stall_s, compose=("eso", "controller"))
+            result: dict[str, Any] = {"started": True}
+        except RunError as exc:
+            result = {"started": False, "reason": str(exc)}
+        finally:
+            done.set()
+            watcher.join()
+    result["wall_s"] = round(time.monotonic() - t0, 2)
+    if not result["started"]:
+        result["threads"] = seen
+    return result
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--runs", type=bounded(int, 1, 100_000), default=100)
+    ap.add_argument("--duration-s", type=bounded(float, 0.1, 3600.0), default=2.0)
+    ap.add_argument("--idle-s", type=bounded(float, 0.0, 3600.0), default=5.0,
+                    help="nothing running before each run (both stalls of 2026-12-19 followed an idle spell)")
+    ap.add_argument("--stall-s", type=bounded(float, 5.0, 3600.0), default=30.0)
+    ap.add_argument("--json", type=Path, help="also write the summary here")
+    args = ap.parse_args()
+    # the snapshot is taken well after a run should have ended, well before the runner gives up
+    watch_after_s = args.duration_s + min(10.0, args.stall_s / 2)
+    runs: list[dict[str, Any]] = []
+    try:
+        for i in range(args.runs):
+            time.sleep(args.idle_s)
+            r = one_run(args.duration_s, args.stall_s, watch_after_s)
+            runs.append(r)
+            print(f"run {i + 1}/{args.runs}: {'started' if r['started'] else 'STALLED'}, {r['wall_s']:.1f} s",
+                  flush=True)
+            if not r["started"]:
+                print(r["reason"], flush=True)
+                for proc, threads in r["threads"].items():
+                    print(f"  {proc}", flush=True)
+                    for t in threads:
+                        print(f"    {t['tid']} {t['name']:<16} {t['state']} {t['policy']} {t['rt_priority']:>2} "
+                              f"cpu {t['cpu']} +{t['cpu_ticks_in_1s']} ticks/s wchan {t['wchan']}", flush=True)
+    except KeyboardInterrupt:
+        print("interrupted; the summary covers the runs so far", file=sys.stderr)
+    except SccdcError as exc:  # a run that could not start at all (SCHED_FIFO not permitted: exit 2)
+        print(f"start_stall: {exc.label}: {exc}", file=sys.stderr)
+        return exc.exit_code
+    summary = {"runs": len(runs), "stalled": sum(not r["started"] for r in runs),
+               "duration_s": args.duration_s, "idle_s": args.idle_s, "stall_s": args.stall_s,
+               "when_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+               "stalls": [r for r in runs if not r["started"]]}
+    text = json.dumps(summary, indent=1)
+    if args.json:
+        args.json.write_text(text + "\n")
+    print(text)
+    return 1 if summary["stalled"] or not runs else 0  # a stall is a bad result
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
