@@ -988,14 +988,16 @@ def test_a_process_the_runner_kills_leaves_no_shared_memory_files_behind() -> No
     before = _fastdds_shm_files()
     group = runner.ProcessGroup(quiet=True)
     proc = group.start("probe", [sys.executable, "-c", _PARTICIPANT_THAT_IGNORES_SIGINT], dict(os.environ))
-    deadline = time.monotonic() + 20.0
-    while not any(line == "[probe] up" for line in group.log):
-        assert time.monotonic() < deadline and proc.popen.poll() is None, "\n".join(group.log)
-        time.sleep(0.05)
-    own = _fastdds_shm_files() - before
+    try:
+        deadline = time.monotonic() + 20.0
+        while not any(line == "[probe] up" for line in group.log):
+            assert time.monotonic() < deadline and proc.popen.poll() is None, "\n".join(group.log)
+            time.sleep(0.05)
+        own = _fastdds_shm_files() - before
+    finally:
+        codes = group.stop(grace_s=0.5)
     if not own:
         pytest.skip("this participant made no shared-memory files (no SHM transport here)")
-    codes = group.stop(grace_s=0.5)
     assert codes["probe"] == -9  # it was killed, so it removed nothing itself
     left = own & _fastdds_shm_files()
     assert not left, f"left in /dev/shm: {sorted(left)}"
