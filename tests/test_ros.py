@@ -1916,6 +1916,33 @@ def test_scheduling_pins_every_thread_of_a_process_to_its_role_cpu_and_refuses_a
     assert os.sched_getaffinity(0) == before
 
 
+def test_a_node_at_sched_fifo_runs_only_its_loop_thread_at_its_priority_and_every_other_thread_one_below() -> None:
+    # the threads the middleware and the executor make later too: one made at the loop's
+    # priority could keep the CPU from the DDS threads the loop waits for
+    prio = 10
+    group = runner.ProcessGroup(quiet=True)
+    argv = [str(runner.executable(*runner.EXECUTABLES["plant"])), *runner.ros_args(
+        str(EXAMPLES / "example2.yaml"), ["timing.mode=realtime", f"realtime.fifo_priority={prio}"], {})]
+    proc = group.start("plant", argv, dict(os.environ))
+    try:
+        deadline = time.monotonic() + 30.0
+        while not any("SCHED_FIFO priority" in line for line in group.log):
+            if proc.popen.poll() == 2 and any("not permitted" in line for line in group.log):
+                pytest.skip("SCHED_FIFO is not permitted for this user")
+            assert time.monotonic() < deadline and proc.popen.poll() is None, "\n".join(group.log)
+            time.sleep(0.05)
+        time.sleep(1.0)  # its loop spinning: waiting for the stack's subscribers, which never come
+        prios = {}
+        for tid in os.listdir(f"/proc/{proc.popen.pid}/task"):
+            with contextlib.suppress(OSError):
+                fields = Path(f"/proc/{proc.popen.pid}/task/{tid}/stat").read_text().rsplit(")", 1)[1].split()
+                prios[int(tid)] = (int(fields[38]), int(fields[37]))  # (policy, rt priority)
+    finally:
+        group.stop()
+    assert prios.pop(proc.popen.pid) == (os.SCHED_FIFO, prio)  # the loop's thread is the main thread
+    assert prios and set(prios.values()) == {(os.SCHED_FIFO, prio - 1)}, prios
+
+
 def test_a_cpu_latency_request_holds_the_kernels_pm_qos_target_until_released_and_is_refused_by_name(
         monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     import os

@@ -819,6 +819,9 @@ def spin_nodes(
         for make in makes:
             nodes.append(make())
             executor.add_node(nodes[-1])
+        # the EventsExecutor makes its timer thread at its first spin (rclpy 7.1.6); made after
+        # apply_scheduling, it inherited the loop's priority instead of the one below it
+        executor.spin_once(timeout_sec=0)
         apply_scheduling(nodes)
         # what start-up allocated (modules, derived laws, compiled code) is never garbage: out
         # of the collector's sight, a collection no longer walks it inside a period
@@ -886,7 +889,8 @@ def apply_scheduling(nodes: Sequence[StackNode]) -> str:
     The role is the process's: control if it runs the ESO or the controller, else plant,
     else recorder. Every thread of the process is pinned, not only the calling one
     (``sched_setaffinity(0)`` acts on the calling thread alone, and the DDS threads that
-    receive the samples exist by now). With ``realtime.fifo_priority`` P the loop's thread
+    receive the samples exist by now; :func:`spin_nodes` spins once before, so the
+    executor's timer thread does too). With ``realtime.fifo_priority`` P the loop's thread
     runs at P and the other threads at P - 1: they deliver the samples the loop waits
     for, and one level below it they never preempt the loop's thread (at P as well, one
     10^5-cycle run hung). The figures, against the calling thread alone, are in the README's
