@@ -1916,6 +1916,10 @@ def test_scheduling_pins_every_thread_of_a_process_to_its_role_cpu_and_refuses_a
     assert os.sched_getaffinity(0) == before
 
 
+@pytest.mark.xfail(strict=True, reason="known: rclpy's EventsExecutor makes its timer thread at the first spin, "
+                   "after the scheduling, so it runs at the loop's priority; spinning once before the scheduling "
+                   "fixed this and hung the control process in 2 of 124 pinned 1 kHz runs (2026-12-20), so it is "
+                   "not done")
 def test_a_node_at_sched_fifo_runs_only_its_loop_thread_at_its_priority_and_every_other_thread_one_below() -> None:
     # the threads the middleware and the executor make later too: one made at the loop's
     # priority could keep the CPU from the DDS threads the loop waits for

@@ -819,9 +819,9 @@ def spin_nodes(
         for make in makes:
             nodes.append(make())
             executor.add_node(nodes[-1])
-        # the EventsExecutor makes its timer thread at its first spin (rclpy 7.1.6); made after
-        # apply_scheduling, it inherited the loop's priority instead of the one below it
-        executor.spin_once(timeout_sec=0)
+        # known: the EventsExecutor makes its timer thread at its first spin (rclpy 7.1.6), so
+        # that thread runs at the loop's priority, not one below. Spinning once before this
+        # hung the control process in 2 of 124 pinned 1 kHz runs (2026-12-20); not done
         apply_scheduling(nodes)
         # what start-up allocated (modules, derived laws, compiled code) is never garbage: out
         # of the collector's sight, a collection no longer walks it inside a period
@@ -889,13 +889,14 @@ def apply_scheduling(nodes: Sequence[StackNode]) -> str:
     The role is the process's: control if it runs the ESO or the controller, else plant,
     else recorder. Every thread of the process is pinned, not only the calling one
     (``sched_setaffinity(0)`` acts on the calling thread alone, and the DDS threads that
-    receive the samples exist by now; :func:`spin_nodes` spins once before, so the
-    executor's timer thread does too). With ``realtime.fifo_priority`` P the loop's thread
-    runs at P and the other threads at P - 1: they deliver the samples the loop waits
-    for, and one level below it they never preempt the loop's thread (at P as well, one
-    10^5-cycle run hung). The figures, against the calling thread alone, are in the README's
-    performance section (``bin/sccdc-perf``). The plant's and the control process also
-    hold ``realtime.cpu_dma_latency_us`` (:func:`..pmqos.hold_cpu_latency`). Raises ConfigError
+    receive the samples exist by now; the EventsExecutor's timer thread does not: it is
+    made at the first spin and inherits P, see :func:`spin_nodes`). With
+    ``realtime.fifo_priority`` P the loop's thread runs at P and the other threads at
+    P - 1: they deliver the samples the loop waits for, and one level below it they never
+    preempt the loop's thread (at P as well, one 10^5-cycle run hung). The figures, against
+    the calling thread alone, are in the README's performance section (``bin/sccdc-perf``).
+    The plant's and the control process also hold ``realtime.cpu_dma_latency_us``
+    (:func:`..pmqos.hold_cpu_latency`). Raises ConfigError
     (exit 2) naming the parameter where the OS refuses.
     """
     if not nodes:
