@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from perf import PINNED
 from rt_probe import bounded
 
-from sccdc_controller.core.errors import SccdcError
+from sccdc_controller.core.errors import RunError, RunInterruptedError, SccdcError
 
 ROOT = Path(__file__).resolve().parents[1]
 _POLICY = {0: "OTHER", 1: "FIFO", 2: "RR", 3: "BATCH", 5: "IDLE"}
@@ -81,7 +81,6 @@ def snapshot() -> dict[str, list[dict[str, Any]]]:
 
 def one_run(duration_s: float, stall_s: float, watch_after_s: float) -> dict[str, Any]:
     from sccdc_controller import runner
-    from sccdc_controller.core.errors import RunError
 
     seen: dict[str, Any] = {}
     done = threading.Event()
@@ -99,6 +98,8 @@ def one_run(duration_s: float, stall_s: float, watch_after_s: float) -> dict[str
             runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", duration_s, 1e-3, Path(tmp) / "bag",
                              sets, composed=False, quiet=True, stall_s=stall_s, compose=("eso", "controller"))
             result: dict[str, Any] = {"started": True}
+        except RunInterruptedError:
+            raise  # a signal to this tool, not a run that failed to start
         except RunError as exc:
             result = {"started": False, "reason": str(exc)}
         finally:
@@ -119,9 +120,12 @@ def main() -> int:
     ap.add_argument("--stall-s", type=bounded(float, 5.0, 3600.0), default=30.0)
     ap.add_argument("--json", type=Path, help="also write the summary here")
     args = ap.parse_args()
+    if args.json and not (args.json.parent.is_dir() and os.access(args.json.parent, os.W_OK)):
+        ap.error(f"--json {args.json}: expected a file in a writable folder")  # exit 2, before an hour of runs
     # the snapshot is taken well after a run should have ended, well before the runner gives up
     watch_after_s = args.duration_s + min(10.0, args.stall_s / 2)
     runs: list[dict[str, Any]] = []
+    signalled = 0
     try:
         for i in range(args.runs):
             time.sleep(args.idle_s)
@@ -137,7 +141,9 @@ def main() -> int:
                         print(f"    {t['tid']} {t['name']:<16} {t['state']} {t['policy']} {t['rt_priority']:>2} "
                               f"cpu {t['cpu']} +{t['cpu_ticks_in_1s']} ticks/s wchan {t['wchan']}", flush=True)
     except KeyboardInterrupt:
-        print("interrupted; the summary covers the runs so far", file=sys.stderr)
+        signalled = 128 + 2
+    except RunInterruptedError as exc:  # the runner stopped the run's processes; the exit code names the signal
+        signalled = exc.exit_code
     except SccdcError as exc:  # a run that could not start at all (SCHED_FIFO not permitted: exit 2)
         print(f"start_stall: {exc.label}: {exc}", file=sys.stderr)
         return exc.exit_code
@@ -146,9 +152,16 @@ def main() -> int:
                "when_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
                "stalls": [r for r in runs if not r["started"]]}
     text = json.dumps(summary, indent=1)
-    if args.json:
-        args.json.write_text(text + "\n")
     print(text)
+    if args.json:
+        try:
+            args.json.write_text(text + "\n")
+        except OSError as exc:
+            print(f"start_stall: --json {args.json}: {exc} (the summary is above)", file=sys.stderr)
+            return 2
+    if signalled:
+        print("interrupted; the summary covers the runs so far", file=sys.stderr)
+        return signalled
     return 1 if summary["stalled"] or not runs else 0  # a stall is a bad result
 
 
