@@ -216,8 +216,9 @@ class ProcessGroup:
                 print(f"[{name}] had decided exit code {self.decided[name]} before its teardown hung; kept",
                       file=sys.stderr)
                 codes[name] = self.decided[name]
-        if killed or any(p.popen.returncode < 0 for p in self.procs):
-            # a process ended by a signal left its shared-memory files behind (sccdc_controller.shm)
+        if any(p.popen.returncode < 0 for p in self.procs):
+            # a process ended by a signal (ours or another's) left its shared-memory files
+            # behind (sccdc_controller.shm)
             print(f"[sccdc] {shm.clean_zombies()}", file=sys.stderr)
         return codes
 
