@@ -8,7 +8,9 @@ for ``--stall-s`` is a stall. Before the runner stops it, a watcher thread takes
 snapshot of every thread of the run's processes from ``/proc`` twice, one second apart:
 name, state, scheduling policy and priority, CPU time used in between, kernel wait
 channel. A thread that keeps running at SCHED_FIFO while the others wait is the one to
-look at. Prints a line per run and, at the end, one JSON document (``--json`` writes it too).
+look at. With ``--backtraces DIR`` (needs ``gdb`` on PATH) it then also writes each process's
+native backtraces, every thread's, to ``DIR/run<N>-<pid>.txt``: which call the busy thread
+is in. Prints a line per run and, at the end, one JSON document (``--json`` writes it too).
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
+import subprocess
 import sys
 import tempfile
 import threading
@@ -79,15 +83,42 @@ def snapshot() -> dict[str, list[dict[str, Any]]]:
     return out
 
 
-def one_run(duration_s: float, stall_s: float, watch_after_s: float) -> dict[str, Any]:
+def backtraces(folder: Path, run: int) -> list[str]:
+    """Every child process's native backtraces, all threads, one file each (gdb, batch mode, in parallel)."""
+    gdbs = []
+    # CPython's gdb extension (py-bt: the Python stack of each thread), beside the interpreter
+    py_gdb = Path(os.path.realpath(sys.executable) + "-gdb.py")
+    load = ["-iex", f"add-auto-load-safe-path {py_gdb}"] if py_gdb.is_file() else []
+    for pid in _children():
+        out = folder / f"run{run}-{pid}.txt"
+        with out.open("w") as f:  # gdb stops the process while it reads it, briefly
+            gdbs.append((out, subprocess.Popen(["gdb", "-p", str(pid), "-batch", "-nx", *load, "-ex", "info threads",
+                                                "-ex", "thread apply all bt", "-ex", "thread apply all py-bt"],
+                                               stdout=f, stderr=subprocess.STDOUT)))
+    for out, gdb in gdbs:
+        try:
+            gdb.wait(timeout=60)  # bounds a gdb that cannot attach
+        except subprocess.TimeoutExpired:
+            gdb.kill()
+            gdb.wait()
+            with out.open("a") as f:
+                f.write("start_stall: gdb did not finish in 60 s; killed\n")
+    return [str(out) for out, _ in gdbs]
+
+
+def one_run(duration_s: float, stall_s: float, watch_after_s: float, traces: Path | None = None,
+            run: int = 0) -> dict[str, Any]:
     from sccdc_controller import runner
 
     seen: dict[str, Any] = {}
+    files: list[str] = []
     done = threading.Event()
 
     def watch() -> None:
         if not done.wait(watch_after_s):
             seen.update(snapshot())
+            if traces is not None:
+                files.extend(backtraces(traces, run))
 
     watcher = threading.Thread(target=watch, daemon=True)
     t0 = time.monotonic()
@@ -108,6 +139,8 @@ def one_run(duration_s: float, stall_s: float, watch_after_s: float) -> dict[str
     result["wall_s"] = round(time.monotonic() - t0, 2)
     if not result["started"]:
         result["threads"] = seen
+        if files:
+            result["backtraces"] = files
     return result
 
 
@@ -119,17 +152,24 @@ def main() -> int:
                     help="nothing running before each run (both stalls of 2026-12-19 followed an idle spell)")
     ap.add_argument("--stall-s", type=bounded(float, 5.0, 3600.0), default=30.0)
     ap.add_argument("--json", type=Path, help="also write the summary here")
+    ap.add_argument("--backtraces", type=Path, metavar="DIR",
+                    help="on a stall, write every process's native backtraces here (needs gdb)")
     args = ap.parse_args()
     if args.json and not (args.json.parent.is_dir() and os.access(args.json.parent, os.W_OK)):
         ap.error(f"--json {args.json}: expected a file in a writable folder")  # exit 2, before an hour of runs
-    # the snapshot is taken well after a run should have ended, well before the runner gives up
+    if args.backtraces and not (args.backtraces.is_dir() and os.access(args.backtraces, os.W_OK)):
+        ap.error(f"--backtraces {args.backtraces}: expected a writable folder")
+    if args.backtraces and not shutil.which("gdb"):
+        ap.error("--backtraces needs gdb on PATH; it is not")
+    # the snapshot is taken well after a run should have ended, well before the runner gives up;
+    # gdb's look follows it, inside the runner's stall_s (at least 5 s after the snapshot's start)
     watch_after_s = args.duration_s + min(10.0, args.stall_s / 2)
     runs: list[dict[str, Any]] = []
     signalled = 0
     try:
         for i in range(args.runs):
             time.sleep(args.idle_s)
-            r = one_run(args.duration_s, args.stall_s, watch_after_s)
+            r = one_run(args.duration_s, args.stall_s, watch_after_s, args.backtraces, i + 1)
             runs.append(r)
             print(f"run {i + 1}/{args.runs}: {'started' if r['started'] else 'STALLED'}, {r['wall_s']:.1f} s",
                   flush=True)
@@ -140,6 +180,8 @@ def main() -> int:
                     for t in threads:
                         print(f"    {t['tid']} {t['name']:<16} {t['state']} {t['policy']} {t['rt_priority']:>2} "
                               f"cpu {t['cpu']} +{t['cpu_ticks_in_1s']} ticks/s wchan {t['wchan']}", flush=True)
+                for f in r.get("backtraces", []):
+                    print(f"  backtraces: {f}", flush=True)
     except KeyboardInterrupt:
         signalled = 128 + 2
     except RunInterruptedError as exc:  # the runner stopped the run's processes; the exit code names the signal
