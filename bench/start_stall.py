@@ -4,10 +4,11 @@ Run: ``python bench/start_stall.py --runs 100`` (after ``. bin/env.sh``; about 1
 Each run is the perf suite's 1 kHz row, short: Example 2, plant | ESO+controller |
 recorder, pinned, SCHED_FIFO 50, CPUs polling (``bench/perf.py``'s ``PINNED``), for
 ``--duration-s``, after ``--idle-s`` with nothing running. A run that shows no progress
-for ``--stall-s`` is a stall. Before the runner stops it, a watcher thread takes a
-snapshot of every thread of the run's processes from ``/proc`` twice, one second apart:
-name, state, scheduling policy and priority, CPU time used in between, kernel wait
-channel. A thread that keeps running at SCHED_FIFO while the others wait is the one to
+for ``--stall-s`` is a stall: "never started" at t = 0, else "stopped mid-run" (one that
+fails another way, a node that exits, is "failed otherwise"). Before the runner stops
+it, a watcher thread takes a snapshot of every thread of the run's processes from
+``/proc`` twice, one second apart: name, state, scheduling policy and priority, CPU time
+used in between, kernel wait channel. A thread that keeps running at SCHED_FIFO while the others wait is the one to
 look at. With ``--backtraces DIR`` (needs ``gdb`` on PATH) it then also writes each process's
 native backtraces, every thread's, to ``DIR/run<N>-<pid>.txt``: which call the busy thread
 is in. Prints a line per run and, at the end, one JSON document (``--json`` writes it too).
@@ -106,6 +107,13 @@ def backtraces(folder: Path, run: int) -> list[str]:
     return [str(out) for out, _ in gdbs]
 
 
+def failure_kind(reason: str) -> str:
+    """What a failed run's reason says it was: the runner's stall message carries the run time it stopped at."""
+    if reason.startswith("no progress for "):
+        return "never started" if " at t = 0 s;" in reason.split("\n", 1)[0] else "stopped mid-run"
+    return "failed otherwise"  # a node that exited, for one
+
+
 def one_run(duration_s: float, stall_s: float, watch_after_s: float, traces: Path | None = None,
             run: int = 0) -> dict[str, Any]:
     from sccdc_controller import runner
@@ -132,7 +140,7 @@ def one_run(duration_s: float, stall_s: float, watch_after_s: float, traces: Pat
         except RunInterruptedError:
             raise  # a signal to this tool, not a run that failed to start
         except RunError as exc:
-            result = {"started": False, "reason": str(exc)}
+            result = {"started": False, "reason": str(exc), "kind": failure_kind(str(exc))}
         finally:
             done.set()
             watcher.join()
@@ -171,7 +179,7 @@ def main() -> int:
             time.sleep(args.idle_s)
             r = one_run(args.duration_s, args.stall_s, watch_after_s, args.backtraces, i + 1)
             runs.append(r)
-            print(f"run {i + 1}/{args.runs}: {'started' if r['started'] else 'STALLED'}, {r['wall_s']:.1f} s",
+            print(f"run {i + 1}/{args.runs}: {'ran' if r['started'] else r['kind'].upper()}, {r['wall_s']:.1f} s",
                   flush=True)
             if not r["started"]:
                 print(r["reason"], flush=True)
@@ -189,10 +197,11 @@ def main() -> int:
     except SccdcError as exc:  # a run that could not start at all (SCHED_FIFO not permitted: exit 2)
         print(f"start_stall: {exc.label}: {exc}", file=sys.stderr)
         return exc.exit_code
-    summary = {"runs": len(runs), "stalled": sum(not r["started"] for r in runs),
+    kinds = [r["kind"] for r in runs if not r["started"]]
+    summary = {"runs": len(runs), "failed": len(kinds), **{k: kinds.count(k) for k in sorted(set(kinds))},
                "duration_s": args.duration_s, "idle_s": args.idle_s, "stall_s": args.stall_s,
                "when_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
-               "stalls": [r for r in runs if not r["started"]]}
+               "failures": [r for r in runs if not r["started"]]}
     text = json.dumps(summary, indent=1)
     print(text)
     if args.json:
@@ -204,7 +213,7 @@ def main() -> int:
     if signalled:
         print("interrupted; the summary covers the runs so far", file=sys.stderr)
         return signalled
-    return 1 if summary["stalled"] or not runs else 0  # a stall is a bad result
+    return 1 if kinds or not runs else 0  # a run that failed, in any way, is a bad result
 
 
 if __name__ == "__main__":
