@@ -1916,10 +1916,6 @@ def test_scheduling_pins_every_thread_of_a_process_to_its_role_cpu_and_refuses_a
     assert os.sched_getaffinity(0) == before
 
 
-@pytest.mark.xfail(strict=True, reason="known: rclpy's EventsExecutor makes its timer thread at the first spin, "
-                   "after the scheduling, so it runs at the loop's priority; spinning once before the scheduling "
-                   "fixed this and hung the control process in 2 of 124 pinned 1 kHz runs (2026-12-20), so it is "
-                   "not done")
 def test_a_node_at_sched_fifo_runs_only_its_loop_thread_at_its_priority_and_every_other_thread_one_below() -> None:
     # the threads the middleware and the executor make later too: one made at the loop's
     # priority could keep the CPU from the DDS threads the loop waits for
@@ -2037,3 +2033,42 @@ def test_sched_fifo_puts_the_loop_thread_one_level_above_the_other_threads_of_it
             os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
         release.set()
         other.join()
+
+
+def test_a_thread_made_by_the_loop_thread_after_the_scheduling_is_moved_one_level_below_it() -> None:
+    import os
+    import threading
+    from types import SimpleNamespace
+
+    from sccdc_controller.core.errors import ConfigError
+    from sccdc_controller.nodes.common import apply_scheduling, schedule_late_threads
+
+    release = threading.Event()
+    older = threading.Thread(target=release.wait)  # stands for a DDS thread
+    older.start()
+    before = {t for t in map(int, os.listdir("/proc/self/task")) if t != threading.get_native_id()}
+    node = SimpleNamespace(ROLE="control", cfg=cfgmod.load(EXAMPLES / "example1.yaml", ["realtime.fifo_priority=20"]),
+                           get_logger=lambda: SimpleNamespace(info=lambda _: None))
+    late = threading.Thread(target=release.wait)  # stands for the executor's timer thread
+    try:
+        try:
+            apply_scheduling([node])  # type: ignore[list-item]
+        except ConfigError:
+            pytest.skip("SCHED_FIFO not permitted here")
+        late.start()
+        assert late.native_id is not None and older.native_id is not None
+        # the kernel's rule: a new thread takes its maker's class (the premise of the fix)
+        assert os.sched_getscheduler(late.native_id) == os.SCHED_FIFO
+        assert os.sched_getparam(late.native_id).sched_priority == 20
+        assert "1 thread(s)" in schedule_late_threads([node], before)  # type: ignore[list-item]
+        assert os.sched_getscheduler(late.native_id) == os.SCHED_FIFO
+        assert os.sched_getparam(late.native_id).sched_priority == 19
+        assert os.sched_getparam(older.native_id).sched_priority == 19 and os.sched_getparam(0).sched_priority == 20
+        assert schedule_late_threads([node], before | {late.native_id}) == ""  # nothing new: nothing done
+    finally:
+        for tid in map(int, os.listdir("/proc/self/task")):
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        release.set()
+        older.join()
+        if late.is_alive():
+            late.join()

@@ -819,10 +819,13 @@ def spin_nodes(
         for make in makes:
             nodes.append(make())
             executor.add_node(nodes[-1])
-        # known: the EventsExecutor makes its timer thread at its first spin (rclpy 7.1.6), so
-        # that thread runs at the loop's priority, not one below. Spinning once before this
-        # hung the control process in 2 of 124 pinned 1 kHz runs (2026-12-20); not done
+        # the EventsExecutor makes its timer thread at its first spin (rclpy 7.1.6), which
+        # inherits the loop's priority; it is moved one below after that spin. A spin before
+        # the scheduling instead hung the control process at that spin in 2 of 124 pinned
+        # 1 kHz runs (2026-12-20)
+        before = set(_other_threads())
         apply_scheduling(nodes)
+        late_threads = True
         # what start-up allocated (modules, derived laws, compiled code) is never garbage: out
         # of the collector's sight, a collection no longer walks it inside a period
         gc.collect()
@@ -847,6 +850,9 @@ def spin_nodes(
                 nodes[0].get_logger().error(f"executor dropped a callback ({executor_errors} so far): {exc}")
                 if executor_errors == 1:
                     code = internal_error(name, exc)
+            if late_threads:
+                late_threads = False
+                schedule_late_threads(nodes, before)
         if done(nodes):
             for node in nodes:
                 node.drain(lambda: executor.spin_once(timeout_sec=0.02))
@@ -883,24 +889,8 @@ def spin_nodes(
     return code
 
 
-def apply_scheduling(nodes: Sequence[StackNode]) -> str:
-    """Pin this process and set its scheduling class as ``realtime.*`` says; what was done.
-
-    The role is the process's: control if it runs the ESO or the controller, else plant,
-    else recorder. Every thread of the process is pinned, not only the calling one
-    (``sched_setaffinity(0)`` acts on the calling thread alone, and the DDS threads that
-    receive the samples exist by now; the EventsExecutor's timer thread does not: it is
-    made at the first spin and inherits P, see :func:`spin_nodes`). With
-    ``realtime.fifo_priority`` P the loop's thread runs at P and the other threads at
-    P - 1: they deliver the samples the loop waits for, and one level below it they never
-    preempt the loop's thread (at P as well, one 10^5-cycle run hung). The figures, against
-    the calling thread alone, are in the README's performance section (``bin/sccdc-perf``).
-    The plant's and the control process also hold ``realtime.cpu_dma_latency_us``
-    (:func:`..pmqos.hold_cpu_latency`). Raises ConfigError
-    (exit 2) naming the parameter where the OS refuses.
-    """
-    if not nodes:
-        return ""
+def _scheduling_plan(nodes: Sequence[StackNode]) -> tuple[str, int, int, int]:
+    """This process's role and its ``realtime.*`` settings: (role, CPU, FIFO priority, wake-up latency in us)."""
     roles = {n.ROLE for n in nodes}
     role = "control" if "control" in roles else "plant" if "plant" in roles else "recorder"
     cfg = nodes[0].cfg
@@ -908,6 +898,28 @@ def apply_scheduling(nodes: Sequence[StackNode]) -> str:
            "recorder": cfg.params["realtime.cpu_recorder"]}[role]
     prio = cfg.params["realtime.fifo_priority"] if role != "recorder" else 0
     latency_us = cfg.params["realtime.cpu_dma_latency_us"] if role != "recorder" else -1
+    return role, cpu, prio, latency_us
+
+
+def apply_scheduling(nodes: Sequence[StackNode]) -> str:
+    """Pin this process and set its scheduling class as ``realtime.*`` says; what was done.
+
+    The role is the process's: control if it runs the ESO or the controller, else plant,
+    else recorder. Every thread of the process is pinned, not only the calling one
+    (``sched_setaffinity(0)`` acts on the calling thread alone, and the DDS threads that
+    receive the samples exist by now; the EventsExecutor's timer thread does not: it is
+    made at the first spin, and :func:`schedule_late_threads` gives it the others' class
+    after that spin). With ``realtime.fifo_priority`` P the loop's thread runs at P and the
+    other threads at P - 1: they deliver the samples the loop waits for, and one level below
+    it they never preempt the loop's thread (at P as well, one 10^5-cycle run hung). The
+    figures, against the calling thread alone, are in the README's performance section
+    (``bin/sccdc-perf``). The plant's and the control process also hold
+    ``realtime.cpu_dma_latency_us`` (:func:`..pmqos.hold_cpu_latency`). Raises ConfigError
+    (exit 2) naming the parameter where the OS refuses.
+    """
+    if not nodes:
+        return ""
+    role, cpu, prio, latency_us = _scheduling_plan(nodes)
     if cpu < 0 and not prio and latency_us < 0:
         return ""
     others = _other_threads()
@@ -940,6 +952,33 @@ def apply_scheduling(nodes: Sequence[StackNode]) -> str:
     if done:
         nodes[0].get_logger().info(f"{role} process: " + ", ".join(done))
     return ", ".join(done)
+
+
+def schedule_late_threads(nodes: Sequence[StackNode], before: set[int]) -> str:
+    """Give the threads made since :func:`apply_scheduling` (all but the ones in ``before``) the other threads' class.
+
+    A thread inherits its maker's class and CPUs: one made by the loop's thread after the
+    scheduling (the EventsExecutor's timer thread, at the first spin) is on the right CPU
+    but runs at P, where it could keep the CPU from the DDS threads at P - 1 that the loop
+    waits for. It goes to P - 1 here, or to the normal scheduler where P is 1 (the older
+    threads kept it there). What was done, also logged; "" where nothing was.
+    """
+    if not nodes:
+        return ""
+    role, _, prio, _ = _scheduling_plan(nodes)
+    late = [tid for tid in _other_threads() if tid not in before]
+    if not late or not prio:
+        return ""
+    for tid in late:
+        with contextlib.suppress(ProcessLookupError):  # a thread that ended meanwhile
+            if prio > 1:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(prio - 1))
+            else:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+    where = f"SCHED_FIFO priority {prio - 1}" if prio > 1 else "the normal scheduler"
+    text = f"{role} process: its {len(late)} thread(s) made at the first spin at {where} too"
+    nodes[0].get_logger().info(text)
+    return text
 
 
 def _other_threads() -> list[int]:
