@@ -2060,7 +2060,7 @@ def test_a_thread_made_by_the_loop_thread_after_the_scheduling_is_moved_one_leve
         # the kernel's rule: a new thread takes its maker's class (the premise of the fix)
         assert os.sched_getscheduler(late.native_id) == os.SCHED_FIFO
         assert os.sched_getparam(late.native_id).sched_priority == 20
-        assert "1 thread(s)" in schedule_late_threads([node], before)  # type: ignore[list-item]
+        assert "at SCHED_FIFO priority 19" in schedule_late_threads([node], before)  # type: ignore[list-item]
         assert os.sched_getscheduler(late.native_id) == os.SCHED_FIFO
         assert os.sched_getparam(late.native_id).sched_priority == 19
         assert os.sched_getparam(older.native_id).sched_priority == 19 and os.sched_getparam(0).sched_priority == 20
