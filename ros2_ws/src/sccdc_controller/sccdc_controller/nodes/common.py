@@ -823,9 +823,8 @@ def spin_nodes(
         # inherits the loop's priority; it is moved one below after that spin. A spin before
         # the scheduling instead hung the control process at that spin in 2 of 124 pinned
         # 1 kHz runs (2026-12-20)
-        before = set(_other_threads())
+        before: set[int] | None = set(_other_threads())  # None once the first spin's threads are scheduled
         apply_scheduling(nodes)
-        late_threads = True
         # what start-up allocated (modules, derived laws, compiled code) is never garbage: out
         # of the collector's sight, a collection no longer walks it inside a period
         gc.collect()
@@ -850,9 +849,9 @@ def spin_nodes(
                 nodes[0].get_logger().error(f"executor dropped a callback ({executor_errors} so far): {exc}")
                 if executor_errors == 1:
                     code = internal_error(name, exc)
-            if late_threads:
-                late_threads = False
+            if before is not None:
                 schedule_late_threads(nodes, before)
+                before = None
         if done(nodes):
             for node in nodes:
                 node.drain(lambda: executor.spin_once(timeout_sec=0.02))
