@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from perf import PINNED
 from rt_probe import bounded
 
-from sccdc_controller.core.errors import RunError, RunInterruptedError, SccdcError
+from sccdc_controller.core.errors import RunError, RunInterruptedError, RunStalledError, SccdcError
 
 ROOT = Path(__file__).resolve().parents[1]
 _POLICY = {0: "OTHER", 1: "FIFO", 2: "RR", 3: "BATCH", 5: "IDLE"}
@@ -107,10 +107,10 @@ def backtraces(folder: Path, run: int) -> list[str]:
     return [str(out) for out, _ in gdbs]
 
 
-def failure_kind(reason: str) -> str:
-    """What a failed run's reason says it was: the runner's stall message carries the run time it stopped at."""
-    if reason.startswith("no progress for "):
-        return "never started" if " at t = 0 s;" in reason.split("\n", 1)[0] else "stopped mid-run"
+def failure_kind(exc: RunError) -> str:
+    """What a failed run was: a stall says the sim time it had reached when it stopped."""
+    if isinstance(exc, RunStalledError):
+        return "never started" if exc.t_s == 0.0 else "stopped mid-run"
     return "failed otherwise"  # a node that exited, for one
 
 
@@ -140,7 +140,7 @@ def one_run(duration_s: float, stall_s: float, watch_after_s: float, traces: Pat
         except RunInterruptedError:
             raise  # a signal to this tool, not a run that failed to start
         except RunError as exc:
-            result = {"started": False, "reason": str(exc), "kind": failure_kind(str(exc))}
+            result = {"started": False, "reason": str(exc), "kind": failure_kind(exc)}
         finally:
             done.set()
             watcher.join()

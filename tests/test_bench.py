@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import sys
+import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import pytest
+
+if TYPE_CHECKING:
+    from sccdc_controller.core.errors import RunError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,3 +32,52 @@ def test_the_real_time_trace_finds_every_line_it_hooks_into_and_its_copy_still_c
         text = (tmp_path / trace_rt.SRC / rel).read_text()
         compile(text, rel, "exec")
         assert f"_dump('{role}')" in text
+
+
+def _start_stall() -> Any:
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import start_stall
+    finally:
+        sys.path.remove(str(ROOT / "bench"))
+    return start_stall
+
+
+def _watched(main_script: str, peer_script: str) -> RunError:
+    """What the runner's watch of a running stack raises for these two stand-in processes."""
+    from sccdc_controller import runner
+    from sccdc_controller.core.errors import RunError
+
+    group = runner.ProcessGroup(quiet=True)
+    env = dict(os.environ)
+    main = group.start("main", [sys.executable, "-c", main_script], env)
+    group.start("peer", [sys.executable, "-c", peer_script], env)
+    try:
+        with pytest.raises(RunError) as caught:
+            runner._wait_for(main, group, time.monotonic(), duration_s=1.0, dt_s=1e-3, stall_s=1.0)
+    finally:
+        group.stop(grace_s=1.0)
+    return caught.value
+
+
+_SILENT = "import time; time.sleep(60)"
+
+
+@pytest.mark.parametrize(("progress_t", "kind"), [(0.0, "never started"), (0.25, "stopped mid-run")])
+def test_a_stalled_run_says_the_sim_time_it_stopped_at_and_the_stall_tool_tells_its_kind_by_type(
+        progress_t: float, kind: str) -> None:
+    from sccdc_controller.core.errors import RunStalledError
+
+    exc = _watched(f"import time; print('SCCDC_PROGRESS {progress_t}', flush=True); time.sleep(60)", _SILENT)
+    assert isinstance(exc, RunStalledError)
+    assert exc.t_s == progress_t and f"at t = {progress_t:g} s" in str(exc)
+    assert _start_stall().failure_kind(exc) == kind
+
+
+def test_a_peer_that_exits_is_a_failure_of_another_kind_than_a_stall() -> None:
+    from sccdc_controller.core.errors import RunError, RunStalledError
+
+    exc = _watched(_SILENT, "raise SystemExit(7)")
+    assert isinstance(exc, RunError) and not isinstance(exc, RunStalledError)
+    assert "peer exited with code 7" in str(exc)
+    assert _start_stall().failure_kind(exc) == "failed otherwise"

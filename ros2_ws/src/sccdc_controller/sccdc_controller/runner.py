@@ -36,6 +36,7 @@ from .core.errors import (
     InputError,
     RunError,
     RunInterruptedError,
+    RunStalledError,
 )
 from .launching import stack_overrides
 
@@ -274,8 +275,8 @@ def _wait_for(main: Proc, stack: ProcessGroup, start: float, duration_s: float, 
                                      + (f": {said[-1].split('config error: ', 1)[1]}" if said else ""))
                 raise RunError(f"{p.name} exited with code {p.popen.returncode} before the run ended")
         if time.monotonic() - stack.progress_wall > stall_s:
-            raise RunError(f"no progress for {stall_s:g} s at t = {stack.progress_t:g} s; "
-                           f"last output of each process:\n{stack.tails()}")
+            raise RunStalledError(f"no progress for {stall_s:g} s at t = {stack.progress_t:g} s; "
+                                  f"last output of each process:\n{stack.tails()}", stack.progress_t)
         t = stack.progress_t
         if t == last_shown or (not interactive and t < next_line_t):
             continue

@@ -76,6 +76,14 @@ class RunError(BadResultError, RuntimeError):
     label = "run error"
 
 
+class RunStalledError(RunError):
+    """The running stack made no progress for the stall timeout; ``t_s`` is the sim time it had reached."""
+
+    def __init__(self, message: str, t_s: float) -> None:
+        super().__init__(message)
+        self.t_s = t_s
+
+
 class RunInterruptedError(RunError):
     """A command got SIGINT, SIGTERM or SIGHUP and stopped what it had started."""
 
