@@ -32,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from perf import PINNED
 from rt_probe import bounded
 
+from sccdc_controller.app import Interrupted, signals_raise
 from sccdc_controller.core.errors import RunError, RunInterruptedError, RunStalledError, SccdcError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -175,23 +176,26 @@ def main() -> int:
     runs: list[dict[str, Any]] = []
     signalled = 0
     try:
-        for i in range(args.runs):
-            time.sleep(args.idle_s)
-            r = one_run(args.duration_s, args.stall_s, watch_after_s, args.backtraces, i + 1)
-            runs.append(r)
-            print(f"run {i + 1}/{args.runs}: {'ran' if r['started'] else r['kind'].upper()}, {r['wall_s']:.1f} s",
-                  flush=True)
-            if not r["started"]:
-                print(r["reason"], flush=True)
-                for proc, threads in r["threads"].items():
-                    print(f"  {proc}", flush=True)
-                    for t in threads:
-                        print(f"    {t['tid']} {t['name']:<16} {t['state']} {t['policy']} {t['rt_priority']:>2} "
-                              f"cpu {t['cpu']} +{t['cpu_ticks_in_1s']} ticks/s wchan {t['wchan']}", flush=True)
-                for f in r.get("backtraces", []):
-                    print(f"  backtraces: {f}", flush=True)
+        with signals_raise():  # between runs too: the runner takes SIGTERM and SIGHUP only during one
+            for i in range(args.runs):
+                time.sleep(args.idle_s)
+                r = one_run(args.duration_s, args.stall_s, watch_after_s, args.backtraces, i + 1)
+                runs.append(r)
+                print(f"run {i + 1}/{args.runs}: {'ran' if r['started'] else r['kind'].upper()}, {r['wall_s']:.1f} s",
+                      flush=True)
+                if not r["started"]:
+                    print(r["reason"], flush=True)
+                    for proc, threads in r["threads"].items():
+                        print(f"  {proc}", flush=True)
+                        for t in threads:
+                            print(f"    {t['tid']} {t['name']:<16} {t['state']} {t['policy']} {t['rt_priority']:>2} "
+                                  f"cpu {t['cpu']} +{t['cpu_ticks_in_1s']} ticks/s wchan {t['wchan']}", flush=True)
+                    for f in r.get("backtraces", []):
+                        print(f"  backtraces: {f}", flush=True)
     except KeyboardInterrupt:
         signalled = 128 + 2
+    except Interrupted as exc:  # while idle between runs
+        signalled = 128 + exc.signum
     except RunInterruptedError as exc:  # the runner stopped the run's processes; the exit code names the signal
         signalled = exc.exit_code
     except SccdcError as exc:  # a run that could not start at all (SCHED_FIFO not permitted: exit 2)
