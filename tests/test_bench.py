@@ -43,7 +43,7 @@ def _start_stall() -> Any:
     return start_stall
 
 
-def _watched(main_script: str, peer_script: str) -> RunError:
+def _watched(main_script: str, peer_script: str, stall_s: float) -> RunError:
     """What the runner's watch of a running stack raises for these two stand-in processes."""
     from sccdc_controller import runner
     from sccdc_controller.core.errors import RunError
@@ -54,7 +54,7 @@ def _watched(main_script: str, peer_script: str) -> RunError:
     group.start("peer", [sys.executable, "-c", peer_script], env)
     try:
         with pytest.raises(RunError) as caught:
-            runner._wait_for(main, group, time.monotonic(), duration_s=1.0, dt_s=1e-3, stall_s=1.0)
+            runner._wait_for(main, group, time.monotonic(), duration_s=1.0, dt_s=1e-3, stall_s=stall_s)
     finally:
         group.stop(grace_s=1.0)
     return caught.value
@@ -68,7 +68,8 @@ def test_a_stalled_run_says_the_sim_time_it_stopped_at_and_the_stall_tool_tells_
         progress_t: float, kind: str) -> None:
     from sccdc_controller.core.errors import RunStalledError
 
-    exc = _watched(f"import time; print('SCCDC_PROGRESS {progress_t}', flush=True); time.sleep(60)", _SILENT)
+    # 3 s: well past a loaded machine's interpreter start, so the stall comes after the progress line
+    exc = _watched(f"import time; print('SCCDC_PROGRESS {progress_t}', flush=True); time.sleep(60)", _SILENT, 3.0)
     assert isinstance(exc, RunStalledError)
     assert exc.t_s == progress_t and f"at t = {progress_t:g} s" in str(exc)
     assert _start_stall().failure_kind(exc) == kind
@@ -77,7 +78,7 @@ def test_a_stalled_run_says_the_sim_time_it_stopped_at_and_the_stall_tool_tells_
 def test_a_peer_that_exits_is_a_failure_of_another_kind_than_a_stall() -> None:
     from sccdc_controller.core.errors import RunError, RunStalledError
 
-    exc = _watched(_SILENT, "raise SystemExit(7)")
+    exc = _watched(_SILENT, "raise SystemExit(7)", 30.0)  # the exit, seen within 0.1 s, long before a stall
     assert isinstance(exc, RunError) and not isinstance(exc, RunStalledError)
     assert "peer exited with code 7" in str(exc)
     assert _start_stall().failure_kind(exc) == "failed otherwise"
