@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ros_bench import _domain, ring
+from ros_bench import loop_rate, ring, stack_env
 from rt_probe import bounded
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,19 +49,16 @@ def differing_fields(ros: dict[str, Any], offline: dict[str, Any]) -> list[str]:
 
 def main_job(duration: list[str], out: Path) -> dict[str, Any]:
     """``sccdc run`` of Example 1 as the README gives it (its outputs in ``out``): times and metrics."""
-    env = dict(os.environ, ROS_DOMAIN_ID=_domain())
-    env.pop("SCCDC_DOMAIN_PER_RUN", None)
+    env = stack_env("events")  # the nodes' default executor
     bag = out / "bag"
     t0 = time.monotonic()
     proc = _sccdc("run", str(CONFIG), *duration, "--out", str(out), "--bag", str(bag), "--quiet", env=env)
     wall_s = time.monotonic() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"sccdc run exited {proc.returncode}:\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
-    audit = json.loads((bag / "recording.json").read_text())
-    samples = audit["topics"]["/plant/state"]["recorded"]
-    return {"wall_s": round(wall_s, 1), "loop_s": round(audit["loop_wall_s"], 1),
-            "cycles_per_s": round((samples - 1) / audit["loop_wall_s"], 1), "samples": samples,
-            "metrics": json.loads((out / "metrics.json").read_text())}
+    rate, loop_s, samples = loop_rate(bag)
+    return {"wall_s": round(wall_s, 1), "loop_s": round(loop_s, 1), "cycles_per_s": round(rate, 1),
+            "samples": samples, "metrics": json.loads((out / "metrics.json").read_text())}
 
 
 def main() -> int:
@@ -72,7 +69,7 @@ def main() -> int:
                     help="a shorter job than the config's 10 s (a quick look; the figures are the full job's)")
     ap.add_argument("--json", type=Path, default=ROOT / "docs" / "bench-main-job.json")
     args = ap.parse_args()
-    if not (args.json.parent.is_dir() and os.access(args.json.parent, os.W_OK)):
+    if args.json.is_dir() or not (args.json.parent.is_dir() and os.access(args.json.parent, os.W_OK)):
         ap.error(f"--json {args.json}: expected a file in a writable folder")
     duration = ["--duration", str(args.duration)] if args.duration else []
     when = time.strftime("%Y-%m-%d %H:%M", time.gmtime())

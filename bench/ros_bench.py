@@ -57,14 +57,28 @@ def ring(processes: int, cycles: int, executor: str) -> float:
     return float(out.split("RING ")[1])
 
 
+def stack_env(executor: str) -> dict[str, str]:
+    """The environment of one ``sccdc run`` of a bench: its executor and a domain of its own."""
+    env = dict(os.environ, SCCDC_EXECUTOR=executor, ROS_DOMAIN_ID=_domain())
+    env.pop("SCCDC_DOMAIN_PER_RUN", None)
+    return env
+
+
+def loop_rate(bag: Path) -> tuple[float, float, int]:
+    """A run's loop from its recorder's books: cycles/s first sample to last, those seconds, samples."""
+    audit = json.loads((bag / "recording.json").read_text())
+    samples = int(audit["topics"]["/plant/state"]["recorded"])
+    loop_s = float(audit["loop_wall_s"])
+    return (samples - 1) / loop_s, loop_s, samples
+
+
 def stack(layout: str, duration_s: float, executor: str, handoff: str = "call", sets: tuple[str, ...] = ()) -> float:
     """``layout``: "" (a process per node), "composed", or nodes to compose ("eso,controller").
 
     ``handoff``: ``sccdc run --handoff`` (the estimate by call, or by topic, where the ESO and
     the controller share a process); ``sets``: ``--set`` overrides.
     """
-    env = dict(os.environ, SCCDC_EXECUTOR=executor, ROS_DOMAIN_ID=_domain())
-    env.pop("SCCDC_DOMAIN_PER_RUN", None)
+    env = stack_env(executor)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
         cmd = [sys.executable, "-m", "sccdc_controller.cli", "run", str(ROOT / "config" / "example1.yaml"),
@@ -78,9 +92,7 @@ def stack(layout: str, duration_s: float, executor: str, handoff: str = "call", 
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=False)
         if proc.returncode != 0:
             raise RuntimeError(f"sccdc run failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
-        audit = json.loads((bag / "recording.json").read_text())
-        samples = audit["topics"]["/plant/state"]["recorded"]
-        return float((samples - 1) / audit["loop_wall_s"])
+        return loop_rate(bag)[0]
 
 
 def main() -> int:
