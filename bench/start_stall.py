@@ -164,7 +164,7 @@ def main() -> int:
     ap.add_argument("--backtraces", type=Path, metavar="DIR",
                     help="on a stall, write every process's native backtraces here (needs gdb)")
     args = ap.parse_args()
-    if args.json and not (args.json.parent.is_dir() and os.access(args.json.parent, os.W_OK)):
+    if args.json and (args.json.is_dir() or not (args.json.parent.is_dir() and os.access(args.json.parent, os.W_OK))):
         ap.error(f"--json {args.json}: expected a file in a writable folder")  # exit 2, before an hour of runs
     if args.backtraces and not (args.backtraces.is_dir() and os.access(args.backtraces, os.W_OK)):
         ap.error(f"--backtraces {args.backtraces}: expected a writable folder")
