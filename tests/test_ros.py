@@ -1422,15 +1422,17 @@ def test_a_real_time_recording_that_lost_the_runs_last_samples_ends_when_the_loo
     probe.destroy_node()
 
 
+@pytest.mark.parametrize("supervised", [False, True], ids=["unsupervised", "supervised"])
 def test_the_recorder_latches_ready_only_once_each_of_its_readers_has_matched_a_publisher(
-        tmp_path: Path, ros_context: Callable[[Path, list[str]], None]) -> None:
-    from std_msgs.msg import Empty
+        supervised: bool, tmp_path: Path, ros_context: Callable[[Path, list[str]], None]) -> None:
+    from std_msgs.msg import Empty, String
 
-    from sccdc_controller.nodes.common import LATCHED_QOS, make_executor
+    from sccdc_controller.nodes.common import LATCHED_QOS, STOP_QOS, make_executor
     from sccdc_controller.nodes.recorder_node import READY_WARN_S, RecorderNode
     from sccdc_msgs.msg import ConstraintStatus
 
-    ros_context(EXAMPLES / "example2.yaml", ["timing.mode:=realtime", f"bag.path:={tmp_path / 'bag'}"])
+    ros_context(EXAMPLES / "example2.yaml", ["timing.mode:=realtime", f"bag.path:={tmp_path / 'bag'}",
+                                             f"supervisor.enabled:={str(supervised).lower()}"])
     rec = RecorderNode()
     probe = rclpy.create_node("probe")
     ready: list[Any] = []
@@ -1440,14 +1442,16 @@ def test_the_recorder_latches_ready_only_once_each_of_its_readers_has_matched_a_
     ex.add_node(probe)
     loop = [(PlantState, topics.STATE), (EsoEstimate, topics.ESTIMATE), (ControlCommand, topics.COMMAND),
             (ConstraintStatus, topics.STATUS)]
+    if supervised:  # the supervisor's stop is waited for as well, else a trip can beat its match
+        loop.append((String, topics.STOP))
     pubs = []
     try:
-        for cls, topic in loop:  # one loop topic after another gets its publisher, the last after the warning
-            end = time.monotonic() + (0.3 if topic != topics.STATUS else READY_WARN_S)
+        for cls, topic in loop:  # one topic after another gets its publisher, the last after the warning
+            end = time.monotonic() + (0.3 if (cls, topic) != loop[-1] else READY_WARN_S)
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.01)
             assert not ready, f"ready before {topic} had a publisher"
-            pubs.append(probe.create_publisher(cls, topic, STACK_QOS))
+            pubs.append(probe.create_publisher(cls, topic, STOP_QOS if topic == topics.STOP else STACK_QOS))
         _spin_until(ex, lambda: bool(ready))
         assert rec.ready_told  # it had warned, and looked less often since
         # the reader's side of each match, which a best-effort reader needs to take a sample

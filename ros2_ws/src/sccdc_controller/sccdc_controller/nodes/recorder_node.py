@@ -186,9 +186,15 @@ class RecorderNode(common.StackNode):
 
         A writer that counts this reader matched may still be unknown to it, and what it
         sends until then is dropped (best effort in real time: lost).
+
+        The supervisor's stop is latched, yet its reader waits too (where a supervisor is
+        configured): a trip 3 ms into a run reached the plant and the controller but not a
+        recorder that matched the supervisor later, and the recorder, ending on the
+        controller's failure status first, wrote the run as failed, not stopped (CI,
+        2026-12-20).
         """
         short = [f"{self.names[t]} {n}/{want}" for t, want in self.expected_publishers.items()
-                 if t != topics.STOP and (n := self.subs[t].get_publisher_count()) < want]
+                 if (n := self.subs[t].get_publisher_count()) < want]
         if short:
             if not self.ready_told and time.monotonic() - self.started_wall > READY_WARN_S:
                 self.ready_told = True
