@@ -29,7 +29,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros_bench import loop_rate, ring, stack_env
-from rt_probe import bounded
+from rt_probe import bounded, json_file
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "example1.yaml"
@@ -67,10 +67,9 @@ def main() -> int:
     ap.add_argument("--ring-cycles", type=bounded(int, 100, 10**6), default=5000)
     ap.add_argument("--duration", type=bounded(float, 0.01, 3600.0),
                     help="a shorter job than the config's 10 s (a quick look; the figures are the full job's)")
-    ap.add_argument("--json", type=Path, default=ROOT / "docs" / "bench-main-job.json")
+    # a string default: argparse checks it with the type, as it does a given one
+    ap.add_argument("--json", type=json_file, default=str(ROOT / "docs" / "bench-main-job.json"))
     args = ap.parse_args()
-    if args.json.is_dir() or not (args.json.parent.is_dir() and os.access(args.json.parent, os.W_OK)):
-        ap.error(f"--json {args.json}: expected a file in a writable folder")
     duration = ["--duration", str(args.duration)] if args.duration else []
     when = time.strftime("%Y-%m-%d %H:%M", time.gmtime())
     try:

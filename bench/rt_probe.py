@@ -21,9 +21,11 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
-from sccdc_controller.core.errors import ConfigError
+from sccdc_controller.app import writable_dir
+from sccdc_controller.core.errors import ConfigError, InputError
 from sccdc_controller.pmqos import hold_cpu_latency
 
 
@@ -62,6 +64,20 @@ def bounded(kind: type, lo: float, hi: float) -> Any:
             raise argparse.ArgumentTypeError(f"{text} is outside [{lo:g}, {hi:g}]")
         return value
     return parse
+
+
+def json_file(text: str) -> Path:
+    """An argparse type: a file to write a bench's JSON to, in a writable folder, else exit 2 before any run."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a folder; expected a file in a writable folder")
+    if not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: no folder {path.parent}; expected a file in a writable folder")
+    try:
+        writable_dir(path.parent, "the folder")
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(f"{text}: {exc}; expected a file in a writable folder") from None
+    return path
 
 
 def main() -> int:

@@ -30,7 +30,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from perf import PINNED
-from rt_probe import bounded
+from rt_probe import bounded, json_file
 
 from sccdc_controller.app import Interrupted, signals_raise
 from sccdc_controller.core.errors import RunError, RunInterruptedError, RunStalledError, SccdcError
@@ -160,12 +160,10 @@ def main() -> int:
     ap.add_argument("--idle-s", type=bounded(float, 0.0, 3600.0), default=5.0,
                     help="nothing running before each run (both stalls of 2026-12-19 followed an idle spell)")
     ap.add_argument("--stall-s", type=bounded(float, 5.0, 3600.0), default=30.0)
-    ap.add_argument("--json", type=Path, help="also write the summary here")
+    ap.add_argument("--json", type=json_file, help="also write the summary here (checked before an hour of runs)")
     ap.add_argument("--backtraces", type=Path, metavar="DIR",
                     help="on a stall, write every process's native backtraces here (needs gdb)")
     args = ap.parse_args()
-    if args.json and (args.json.is_dir() or not (args.json.parent.is_dir() and os.access(args.json.parent, os.W_OK))):
-        ap.error(f"--json {args.json}: expected a file in a writable folder")  # exit 2, before an hour of runs
     if args.backtraces and not (args.backtraces.is_dir() and os.access(args.backtraces, os.W_OK)):
         ap.error(f"--backtraces {args.backtraces}: expected a writable folder")
     if args.backtraces and not shutil.which("gdb"):

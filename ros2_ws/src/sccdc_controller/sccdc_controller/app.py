@@ -131,7 +131,9 @@ def guarded(command: str, fn: Callable[[], int]) -> int:
 # ------------------------------------------------------------------------------------
 # output paths: checked before any work, never overwriting an earlier run
 # ------------------------------------------------------------------------------------
-def _writable_dir(path: Path, what: str) -> None:
+def writable_dir(path: Path, what: str) -> None:
+    """InputError unless a file can be made in ``path``: a probe written and removed, not ``os.access``,
+    which says yes to root for a read-only mount or ``/proc``."""
     probe = path / f".sccdc-write-probe-{os.getpid()}"
     try:
         probe.write_bytes(b"")
@@ -158,7 +160,7 @@ def fresh_dir(path: str | Path, what: str) -> Path:
             p.mkdir(parents=True)
         except OSError as exc:
             raise InputError(f"{what} {p}: cannot be created ({exc.strerror or exc})") from None
-    _writable_dir(p, what)
+    writable_dir(p, what)
     return p
 
 
@@ -175,7 +177,7 @@ def fresh_file(path: str | Path, what: str) -> Path:
         raise InputError(f"{what} {p}: its directory cannot be created ({exc.strerror or exc})") from None
     if not parent.is_dir():
         raise InputError(f"{what} {p}: {parent} is not a directory")
-    _writable_dir(parent, what)
+    writable_dir(parent, what)
     return p
 
 
