@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "ros2_ws" / "src" / "sccdc_controller"))
 sys.path.insert(0, str(ROOT / "tests"))
 
+from sccdc_controller.app import guarded  # noqa: E402
 from sccdc_controller.core import config as cfgmod  # noqa: E402
 from sccdc_controller.core.eso import build_eso  # noqa: E402
 from sccdc_controller.core.laws import derive_cached  # noqa: E402
@@ -96,4 +97,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(guarded("bench/core_bench.py", main))

@@ -25,6 +25,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import ros_bench
 
+from sccdc_controller.app import guarded
 from sccdc_controller.core.errors import ConfigError
 from sccdc_controller.pmqos import hold_cpu_latency, release_cpu_latency
 
@@ -99,4 +100,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(guarded("bench/cpu_share.py", main))

@@ -31,6 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros_bench import loop_rate, ring, stack_env
 from rt_probe import bounded, json_file
 
+from sccdc_controller.app import guarded
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "example1.yaml"
 TARGET = 0.8  # issue 16: the three-process lockstep loop at 0.8x the raw ring
@@ -113,4 +115,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(guarded("bench/main_job.py", main))

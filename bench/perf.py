@@ -43,6 +43,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from core_bench import floor_fn, per_call_ns  # noqa: E402
 
+from sccdc_controller.app import guarded  # noqa: E402
 from sccdc_controller.core import config as cfgmod  # noqa: E402
 from sccdc_controller.core.eso import build_eso  # noqa: E402
 from sccdc_controller.core.laws import derive_cached  # noqa: E402
@@ -448,4 +449,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(guarded("bench/perf.py", main))

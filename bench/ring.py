@@ -16,6 +16,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from sccdc_controller.app import guarded
 from sccdc_controller.nodes.common import STACK_QOS, make_executor
 from sccdc_msgs.msg import ControlCommand, EsoEstimate, PlantState
 
@@ -90,4 +91,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(guarded("bench/ring.py", main))

@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from sccdc_controller.app import guarded
 from sccdc_controller.core.errors import ConfigError
 from sccdc_controller.pmqos import hold_cpu_latency, release_cpu_latency
 
@@ -161,4 +162,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(guarded("bench/ros_bench.py", main))

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from sccdc_controller.app import writable_dir
+from sccdc_controller.app import guarded, writable_dir
 from sccdc_controller.core.errors import ConfigError, InputError
 from sccdc_controller.pmqos import hold_cpu_latency
 
@@ -128,4 +128,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(guarded("bench/rt_probe.py", main))

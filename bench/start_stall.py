@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from perf import PINNED
 from rt_probe import bounded, json_file
 
-from sccdc_controller.app import Interrupted, signals_raise
+from sccdc_controller.app import Interrupted, guarded, signals_raise
 from sccdc_controller.core.errors import RunError, RunInterruptedError, RunStalledError, SccdcError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -219,4 +219,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(guarded("bench/start_stall.py", main))

@@ -16,6 +16,7 @@ import timeit
 
 from rclpy.serialization import deserialize_message
 
+from sccdc_controller.app import guarded
 from sccdc_controller.nodes import cdr, common
 from sccdc_msgs.msg import PlantState
 
@@ -40,4 +41,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(guarded("bench/state_read.py", main))

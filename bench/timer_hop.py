@@ -18,6 +18,7 @@ import time
 import rclpy
 from rclpy.utilities import try_shutdown
 
+from sccdc_controller.app import guarded
 from sccdc_controller.nodes.common import make_executor
 
 
@@ -54,4 +55,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(guarded("bench/timer_hop.py", main))

@@ -23,6 +23,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rt_probe import bounded
 
+from sccdc_controller.app import guarded
+
 ROOT = Path(__file__).resolve().parents[1]
 SRC = "ros2_ws/src"
 # each trace list is written every 1000 samples: a node's atexit does not run when the
@@ -121,4 +123,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(guarded("bench/trace_rt.py", main))

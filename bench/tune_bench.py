@@ -22,6 +22,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from sccdc_controller.app import guarded
+
 ROOT = Path(__file__).resolve().parents[1]
 SCCDC = str(ROOT / "bin" / "sccdc")
 PRINTED1 = ["--set", "sccdc.k=[40,50]", "--set", "sccdc.b=[3,0.1]", "--set", "sccdc.L=[1,50]",
@@ -214,4 +216,4 @@ def table(doc: dict[str, Any]) -> str:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(guarded("bench/tune_bench.py", main))

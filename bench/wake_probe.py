@@ -20,6 +20,7 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from rclpy.utilities import try_shutdown
 
+from sccdc_controller.app import guarded
 from sccdc_controller.core.errors import ConfigError
 from sccdc_controller.nodes.common import STACK_QOS
 from sccdc_controller.pmqos import hold_cpu_latency, release_cpu_latency
@@ -69,4 +70,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(guarded("bench/wake_probe.py", main))

@@ -82,3 +82,31 @@ def test_a_peer_that_exits_is_a_failure_of_another_kind_than_a_stall() -> None:
     assert isinstance(exc, RunError) and not isinstance(exc, RunStalledError)
     assert "peer exited with code 7" in str(exc)
     assert _start_stall().failure_kind(exc) == "failed otherwise"
+
+
+def test_every_bench_script_runs_its_main_under_the_exit_code_contract() -> None:
+    import ast
+
+    for script in sorted((ROOT / "bench").glob("*.py")):
+        tree = ast.parse(script.read_text())
+        entry = [node for node in tree.body if isinstance(node, ast.If)
+                 and ast.unparse(node.test) == "__name__ == '__main__'"]
+        if not entry:
+            continue  # a module the others import, with no command of its own
+        assert ast.unparse(entry[0].body[-1]) == f"raise SystemExit(guarded('bench/{script.name}', main))", script.name
+
+
+def test_a_bench_script_stopped_by_sigterm_exits_143_without_a_traceback() -> None:
+    import signal
+    import subprocess
+
+    # one probe at the normal scheduler for 3 s: long enough to be signalled mid-run, short enough
+    # that its child (not signalled) ends on its own
+    proc = subprocess.Popen([sys.executable, str(ROOT / "bench" / "rt_probe.py"), "--cycles", "3000",
+                             "--priority", "0", "--cpus", str(min(os.sched_getaffinity(0)))],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.0)  # past the interpreter's start and the handler's installation
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 128 + signal.SIGTERM, (out, err)
+    assert "Traceback" not in err and "interrupted (SIGTERM)" in err
