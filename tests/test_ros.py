@@ -1498,6 +1498,49 @@ def test_the_plant_starts_the_loop_only_once_the_recorder_is_ready(
         stand_in.destroy_node()
 
 
+@pytest.mark.parametrize("node_name", ["plant", "controller"])
+def test_the_plant_and_the_controller_act_only_once_the_supervisors_stop_can_reach_them(
+        node_name: str, ros_context: Callable[[Path, list[str]], None]) -> None:
+    from std_msgs.msg import String
+
+    from plant_sim.plant_node import PlantSimNode
+    from sccdc_controller.nodes.common import STOP_QOS, make_executor
+    from sccdc_controller.nodes.controller_node import ControllerNode
+
+    ros_context(EXAMPLES / "example2.yaml", ["lockstep.wait:=true", "lockstep.recorder:=false",
+                                             "supervisor.enabled:=true", "sources.expected_publishers:=0"])
+    node: Any = PlantSimNode() if node_name == "plant" else ControllerNode()
+    stand_in = rclpy.create_node("stand_in")  # every other reader the node's publishers wait for
+    if node_name == "plant":
+        for _ in range(3):  # the ESO, the controller and the supervisor
+            stand_in.create_subscription(PlantState, topics.STATE, lambda m: None, STACK_QOS)
+        writers = [node.state_pub]
+    else:
+        stand_in.create_subscription(ControlCommand, topics.COMMAND, lambda m: None, STACK_QOS)  # the plant
+        writers = [node.cmd_pub]
+    ex = make_executor("single")
+    ex.add_node(node)
+    ex.add_node(stand_in)
+    try:
+        _spin_until(ex, lambda: all(w.get_subscription_count() >= 1 for w in writers)
+                    and (node_name == "controller" or node.state_pub.get_subscription_count() >= 3))
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        assert not node.match.check()  # every writer matched, and no supervisor yet
+        if node_name == "plant":
+            assert not node.started
+        stand_in.create_publisher(String, topics.STOP, STOP_QOS)
+        _spin_until(ex, node.match.check)
+        assert node.stop_sub.get_publisher_count() == 1
+        if node_name == "plant":
+            _spin_until(ex, lambda: node.started)
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        stand_in.destroy_node()
+
+
 def test_the_cdr_writer_gives_the_wire_layout_that_rosbags_and_rclpy_decode_back_to_the_message() -> None:
     from hypothesis import given, settings
     from hypothesis import strategies as st

@@ -82,7 +82,11 @@ class PlantSimNode(common.StackNode):
             expected = [common.Readers(self.state_pub, readers + supervisor), common.Readers(self.diag_pub, 0)]
         if not self.realtime:
             expected.append(common.Readers(self.clock_pub, 0))
-        self.match = common.MatchGate(self, cfg, expected, recorder_ready=True)
+        self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)
+        # the first sample waits for the supervisor's stop to have reached us (common.MatchGate)
+        stop_publishers = 1 if cfg.supervisor.enabled else 0
+        self.match = common.MatchGate(self, cfg, expected, recorder_ready=True,
+                                      inputs=[(self.stop_sub, stop_publishers)])
         self.cmd_sub: Any
         if self.tap is not None and self.tap.by_call(topics.COMMAND, cfg):
             # handed each command by the controller beside us (common.Tap), taken once its
@@ -95,7 +99,6 @@ class PlantSimNode(common.StackNode):
                                                     callback, common.STACK_QOS, raw=self.command_source.raw)
         self.sources = common.SourceGate(self, cfg, {"command": self.cmd_sub})
         self.trusted_snapshot = self.cmd_gate.snapshot()
-        self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)
         if self.realtime:
             self.u_latest = 0.0
             self.latency_ms = QuantileSketch()

@@ -568,13 +568,18 @@ class MatchGate:
     every writer counting it matched. So the node that starts the loop
     (``recorder_ready``, the plant) also waits for the recorder to say that each of its
     readers has matched its publisher (:data:`~.topics.RECORDER_READY`, latched).
+
+    ``inputs`` are the node's own readers that must have matched their publishers, counted
+    on the reader's side: the stop of a configured supervisor. Latched, it would reach a late
+    reader, but only after that reader's node had acted on samples the stop was meant to end.
     """
 
     def __init__(self, node: Node, cfg: cfgmod.Config, expected: Sequence[Readers],
-                 recorder_ready: bool = False) -> None:
+                 recorder_ready: bool = False, inputs: Sequence[tuple[Subscription, int]] = ()) -> None:
         rec = 1 if cfg.lockstep.recorder else 0
         self.enabled = cfg.lockstep.wait  # in real time too: a sample published early is lost
         self.expected = [(r.publisher, r.subscribers + rec * r.recorder) for r in expected]
+        self.inputs = [(sub, want) for sub, want in inputs if want > 0]
         self.ready = not self.enabled
         self.recorder_matched = not (self.enabled and rec and recorder_ready)
         if not self.recorder_matched:
@@ -590,7 +595,8 @@ class MatchGate:
     def check(self) -> bool:
         if not self.ready:
             self.ready = self.recorder_matched and all(
-                pub.get_subscription_count() >= want for pub, want in self.expected)
+                pub.get_subscription_count() >= want for pub, want in self.expected) and all(
+                sub.get_publisher_count() >= want for sub, want in self.inputs)
             if self.ready:
                 self.node.get_logger().info("every publisher matched; the loop can start")
                 # what discovery allocated since spin_nodes froze the rest, out of the collector's
@@ -602,6 +608,8 @@ class MatchGate:
                 self._told = time.monotonic()
                 short = [f"{pub.topic_name} {pub.get_subscription_count()}/{want}"
                          for pub, want in self.expected if pub.get_subscription_count() < want]
+                short += [f"{sub.topic_name} (ours) has {sub.get_publisher_count()}/{want} publishers"
+                          for sub, want in self.inputs if sub.get_publisher_count() < want]
                 if not self.recorder_matched:
                     short.append(f"{self.node.resolve_topic_name(topics.RECORDER_READY)} not received "
                                  "(the recorder's readers are not all matched)")

@@ -121,10 +121,13 @@ class ControllerNode(common.StackNode):
         self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
         # the plant, and the ESO where it takes the commands by topic (a JointState input)
         cmd_readers = 2 if handoff is None and cfg.interface.state == "joint_state" else 1
+        self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)
+        # no answer before the supervisor's stop can reach us: a stop that came later would be
+        # in our status only samples after its breach (common.MatchGate)
         self.match = common.MatchGate(self, cfg, [common.Readers(self.cmd_pub, subscribers=cmd_readers),
                                                   common.Readers(self.status_pub, subscribers=0),
-                                                  common.Readers(self.diag_pub, subscribers=0)])
-        self.stop_sub = self.create_subscription(String, topics.STOP, self.on_stop, common.STOP_QOS)
+                                                  common.Readers(self.diag_pub, subscribers=0)],
+                                      inputs=[(self.stop_sub, 1 if cfg.supervisor.enabled else 0)])
         self.stops: list[str] = []
         if handoff is not None:
             handoff.join()
