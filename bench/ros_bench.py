@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import platform
+import signal
 import statistics
 import subprocess
 import sys
@@ -46,15 +47,17 @@ def ring(processes: int, cycles: int, executor: str) -> float:
         out = subprocess.run([sys.executable, str(RING), "all", str(cycles), executor], env=env,
                              capture_output=True, text=True, timeout=300, check=True).stdout
         return float(out.split("RING ")[1])
-    others = [subprocess.Popen([sys.executable, str(RING), r, str(cycles), executor], env=env)
-              for r in ("b", "c")]
+    others = [subprocess.Popen([sys.executable, str(RING), r, str(cycles), executor], env=env,
+                               stderr=subprocess.PIPE, text=True) for r in ("b", "c")]
     try:
         out = subprocess.run([sys.executable, str(RING), "a", str(cycles), executor], env=env,
                              capture_output=True, text=True, timeout=300, check=True).stdout
     finally:
         for p in others:
-            p.terminate()
-            p.wait()
+            p.terminate()  # b and c answer until stopped: their SIGTERM exit (143) and its line are the normal end
+            err = p.communicate()[1]
+            if p.returncode != 128 + signal.SIGTERM:
+                print(f"bench/ring.py {p.args[2]}: exit {p.returncode}: {err.strip()[-2000:]}", file=sys.stderr)
     return float(out.split("RING ")[1])
 
 
