@@ -31,7 +31,40 @@ def test_the_real_time_trace_finds_every_line_it_hooks_into_and_its_copy_still_c
     for rel, role, *_ in trace_rt.PATCHES:
         text = (tmp_path / trace_rt.SRC / rel).read_text()
         compile(text, rel, "exec")
-        assert f"_dump('{role}')" in text
+        assert f"_dump('{role}', " in text
+
+
+def test_the_trace_finds_a_late_sample_its_slowest_stage_and_the_collection_that_overlapped_it(
+        tmp_path: Path) -> None:
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import trace_rt
+    finally:
+        sys.path.remove(str(ROOT / "bench"))
+    period, us = 1_000_000, 1_000
+    # 1 kHz, each stage 10 us; sample 500's ESO callback 1.2 ms after its state (a collection of
+    # generation 2 in the control process then), so its command comes after the tick of 501
+    blocks: dict[str, bytearray] = {"plant": bytearray(), "eso": bytearray()}
+    for k in range(1, 1000):
+        tick = k * period
+        extra = 1200 * us if k == 500 else 0
+        stamps = {0: tick, 1: tick + 10 * us, 2: tick + 20 * us, 10: tick + 30 * us + extra,
+                  11: tick + 40 * us + extra, 12: tick + 50 * us + extra, 13: tick + 60 * us + extra,
+                  3: tick + 70 * us + extra}
+        for point, t_ns in stamps.items():
+            blocks["plant" if point < 10 else "eso"].extend(trace_rt.RECORD.pack(point, t_ns, k))
+    blocks["eso"].extend(trace_rt.RECORD.pack(trace_rt.GC_POINT + 2, 500 * period + 25 * us, 1150 * us))
+    blocks["eso"].extend(trace_rt.RECORD.pack(trace_rt.GC_POINT, 700 * period + 900 * us, 20 * us))  # no sample's
+    for role, data in blocks.items():
+        (tmp_path / f"{role}_1.bin").write_bytes(bytes(data))
+    at, gcs = trace_rt.read_traces(tmp_path)
+    late = trace_rt.late_samples(at, gcs)
+    assert late["late"] == 1 and late["with_a_collection"] == 1
+    first = late["first"][0]
+    assert first["sample"] == 500 and first["late_us"] == 270.0  # 1 270 us after its tick, 1 000 after 501's
+    assert first["slowest"] == "state publish returns -> ESO callback"
+    assert first["collections"] == [{"process": "eso", "generation": 2, "us": 1150.0}]
+    assert late["collections"]["runs"] == 2 and late["collections"]["over_0.1ms"] == 1
 
 
 def _start_stall() -> Any:
