@@ -126,13 +126,15 @@ def test_every_message_decodes_with_foxglove_readers_from_the_listing(which: str
 
 
 def test_the_recorders_fast_mcap_writes_leave_the_bytes_rosbags_own_writer_writes(tmp_path: Path) -> None:
-    """Our ``write`` overrides (one pack a record, no search of the connection list) against rosbags' own."""
+    """Our ``write`` overrides (one pack a record, no search of the connection list, the file written in
+    pieces) against rosbags' own."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.rosbag2.storage_mcap import McapWriter
 
     from sccdc_controller import bagwriter
 
     class Reference(bagwriter._McapStorage):
+        __init__ = McapWriter.__init__  # type: ignore[assignment]
         write = McapWriter.write
 
     class ReferenceSplit(bagwriter._SplitWriter):
@@ -154,6 +156,30 @@ def test_the_recorders_fast_mcap_writes_leave_the_bytes_rosbags_own_writer_write
         writer.close()
         files.append((tmp_path / name / "bag" / "bag.mcap").read_bytes())  # one name: the listing inside holds it
     assert len(files[0]) > 2 * 2**20 and files[0] == files[1]
+
+
+def test_the_bag_writer_hands_the_kernel_no_write_larger_than_its_piece_and_loses_no_byte(tmp_path: Path) -> None:
+    import io
+    import os
+
+    from sccdc_controller import bagwriter
+
+    sizes: list[int] = []
+
+    class Raw(io.FileIO):
+        def write(self, b: Any) -> int:
+            sizes.append(len(memoryview(b)))
+            return super().write(b)
+
+    piece = bagwriter.WRITE_PIECE_BYTES
+    parts = [b"\x89MCAP0", os.urandom(3 * piece + 123), memoryview(bytearray(b"xyz")), os.urandom(piece)]
+    f = bagwriter._SlicedFile(io.BufferedWriter(Raw(tmp_path / "f", "w")))
+    for part in parts:
+        assert f.write(part) == len(part)
+    assert f.tell() == sum(len(p) for p in parts)
+    f.close()
+    assert (tmp_path / "f").read_bytes() == b"".join(bytes(p) for p in parts)
+    assert max(sizes) <= piece and len(sizes) >= 4  # the 3.x-piece write alone took four
 
 
 def test_sqlite3_bags_keep_qos_hashes_and_metadata_in_their_tables(tmp_path: Path) -> None:

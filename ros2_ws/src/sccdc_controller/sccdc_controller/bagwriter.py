@@ -161,7 +161,44 @@ def _fix_text(metadata: str) -> str:
 _MCAP_MESSAGE = struct.Struct("<BQHIQQ")
 
 
+#: the most a bag writer hands the kernel in one write(2)
+WRITE_PIECE_BYTES = 1 << 16
+
+
+class _SlicedFile:
+    """rosbags' MCAP file (it calls ``write``, ``tell``, ``close``), its large writes handed to the kernel in pieces.
+
+    rosbags writes a closed chunk, up to 1 MiB, in one ``write(2)``. This VM's kernel does
+    not preempt a task inside a system call (``PREEMPT_NONE``), so a SCHED_FIFO loop thread
+    woken on the CPU the recorder's writer was on waited for the whole copy into the page
+    cache: ``bench/trace_rt.py`` found the 1 kHz row's state reaching the control process
+    0.7-0.8 ms late once a split (2026-12-23), and with one split for the run, once a chunk.
+    A return to user space between pieces is where the kernel hands the CPU over.
+    """
+
+    def __init__(self, f: Any) -> None:
+        self.f = f
+
+    def write(self, data: Any) -> int:
+        with memoryview(data) as whole, whole.cast("B") as view:
+            if len(view) <= WRITE_PIECE_BYTES:
+                return int(self.f.write(view))
+            for i in range(0, len(view), WRITE_PIECE_BYTES):
+                self.f.write(view[i:i + WRITE_PIECE_BYTES])  # larger than the buffer: one write(2) each
+            return len(view)
+
+    def tell(self) -> int:
+        return int(self.f.tell())
+
+    def close(self) -> None:
+        self.f.close()
+
+
 class _McapStorage(McapWriter):
+    def __init__(self, path: Path, compression: Any) -> None:
+        super().__init__(path, compression)
+        self.bio = _SlicedFile(self.bio)  # type: ignore[assignment]
+
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         """rosbags' ``McapWriter.write``, its bytes, in one pack.
 
