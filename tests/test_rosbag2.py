@@ -292,8 +292,22 @@ def test_the_launch_file_uses_the_runs_overrides_and_ends_with_the_recorder() ->
     assert "stack_overrides" in text and "OnProcessExit(target_action=recorder" in text and "Shutdown" in text
     share = Path(get_package_share_directory("sccdc_controller")) / "config"
     for name in ("example1.yaml", "example2.yaml", "mujoco_pendulum.yaml", "mujoco_flexjoint.yaml",
-                 "models/pendulum.xml", "models/flexjoint.xml", "dds/fastdds_udp_only.xml"):
+                 "models/pendulum.xml", "models/flexjoint.xml", "dds/fastdds_udp_only.xml",
+                 "dds/fastdds_realtime.xml"):
         assert (share / name).is_file(), name
+
+
+@pytest.mark.parametrize("profile", ["fastdds_udp_only.xml", "fastdds_realtime.xml"])
+def test_every_fast_dds_profile_of_the_stack_loads_without_a_parser_error(profile: str) -> None:
+    # Fast DDS reports a profile it cannot parse on stderr and goes on with its defaults
+    import os
+
+    env = dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(ROOT / "config" / "dds" / profile))
+    code = "import rclpy; rclpy.init(); n = rclpy.create_node('probe'); n.destroy_node(); rclpy.shutdown()"
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60,
+                          check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "XMLPARSER" not in proc.stderr and "Error" not in proc.stderr, proc.stderr
 
 
 # ------------------------------------------------------------------------------------
