@@ -4,12 +4,13 @@ Run: ``python bench/trace_rt.py [--cycles 5000] [--set NAME=VALUE ...]`` (after 
 minutes).
 It clones this repository's HEAD into a temporary folder, adds time stamps
 (``time.time_ns()``, one clock for every process) at the stages of a sample in the plant,
-the ESO, the controller and the recorder, bootstraps the clone, runs the perf suite's 1 kHz
+the ESO and the controller, bootstraps the clone, runs the perf suite's 1 kHz
 row (plant | ESO+controller | recorder, pinned, SCHED_FIFO 50, CPUs polling) and prints the
 median, p90 and p99 of each stage over the samples every stage saw. Then the late samples
 (their command reached the plant after its next tick): for each, every stage of its path,
 the slowest, and the garbage collector's runs in any traced process that overlapped it;
-counted by slowest stage. Nothing of the repository itself is changed: the stamps exist
+counted by slowest stage; and the 20 longest paths by sample number, where a cause that
+recurs shows as a period. Nothing of the repository itself is changed: the stamps exist
 only in the clone.
 """
 
@@ -35,8 +36,8 @@ from sccdc_controller.app import guarded
 ROOT = Path(__file__).resolve().parents[1]
 SRC = "ros2_ws/src"
 # The stamps go to a bytearray, 24 bytes each, written to the role's file every 1000 samples
-# in one append (a node's atexit does not run when the runner ends it): no JSON of the whole
-# list inside a period, which itself made samples late. The garbage collector's runs are
+# in one append (a node's atexit does not run when the runner ends it), where the JSON of the
+# whole list so far was rewritten inside a period. The garbage collector's runs are
 # recorded too (point 100 + generation, its start, its duration as the third field), once
 # per process whichever patched module is imported first.
 HEADER = """_B = bytearray()
