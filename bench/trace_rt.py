@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import heapq
 import json
 import os
 import shlex
@@ -32,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rt_probe import bounded
 
 from sccdc_controller.app import guarded
+from sccdc_controller.core import config as cfgmod
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = "ros2_ws/src"
@@ -160,9 +162,9 @@ def late_samples(at: dict[int, dict[int, int]], gcs: list[tuple[str, int, int, i
         with_gc += bool(overlapping)
         rows.append({"sample": k, "late_us": round((seen[3] - at[k + 1][0]) / 1e3, 1), "slowest": worst,
                      "stages_us": {name: round(v, 1) for name, v in path.items()}, "collections": overlapping})
-    longest = sorted(gcs, key=lambda g: -g[3])[:5]
+    longest = heapq.nlargest(5, gcs, key=lambda g: g[3])
     whole = [k for k, seen in at.items() if all(p in seen for p in STAGES)]
-    worst_paths = sorted(whole, key=lambda k: at[k][1] - at[k][3])[:20]  # state publish to the plant's callback
+    worst_paths = heapq.nlargest(20, whole, key=lambda k: at[k][3] - at[k][1])  # state publish to the plant's callback
     return {"late": len(late), "slowest_stage": dict(slowest.most_common()), "with_a_collection": with_gc,
             "longest_paths": [{"sample": k, "us": round((at[k][3] - at[k][1]) / 1e3, 1)} for k in sorted(worst_paths)],
             "collections": {"runs": len(gcs), "over_0.1ms": sum(g[3] > 100_000 for g in gcs),
@@ -177,9 +179,8 @@ def main() -> int:
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="a parameter of the row's run, as `sccdc run --set` takes it (repeatable)")
     args = ap.parse_args()
-    bad = [e for e in args.set if "=" not in e or not e.split("=", 1)[0]]
-    if bad:
-        ap.error(f"--set {bad[0]!r}: expected NAME=VALUE")
+    # checked as the run will check them, before the clone and its bootstrap (exit 2, naming the parameter)
+    cfgmod.load(ROOT / "config" / "example2.yaml", args.set)
     with tempfile.TemporaryDirectory() as tmp:
         clone, trace_dir = Path(tmp) / "repo", Path(tmp) / "trace"
         trace_dir.mkdir()

@@ -9,9 +9,10 @@
      thread that delivers the state. bench/trace_rt.py (1 kHz, 10^5 cycles, 2026-12-23 14:00
      UTC) found the state reaching the control process 0.8 ms late every 3 000 samples with
      the default, and every 30 000 with announcements every 30 s (8 and 2 late; latency p99
-     0.477 and 0.463 ms; that run's lease was 200 s, which does not enter the loop). What it costs: a participant that dies without saying so (SIGKILL) stays in
-     the ROS graph, its publishers counted, for leaseDuration (100 s here, 20 s by default);
-     one that shuts down announces it and leaves at once. -->
+     0.477 and 0.463 ms; that run's lease was 200 s, which does not enter the loop).
+     What it costs: a participant that dies without saying so (SIGKILL) stays in the ROS
+     graph, its publishers counted, for leaseDuration (100 s here, 20 s by default); one
+     that shuts down announces it and leaves at once. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
