@@ -139,6 +139,18 @@ def stages(at: dict[int, dict[int, int]]) -> dict[str, dict[str, float]]:
     return out
 
 
+def _path(seen: dict[int, int]) -> dict[str, float]:
+    """Each stage of one sample's path, in us."""
+    return {f"{STAGES[a]} -> {STAGES[b]}": (seen[b] - seen[a]) / 1e3 for a, b in PATH}
+
+
+def _slowest(seen: dict[int, int]) -> dict[str, Any]:
+    """The slowest stage of one sample's path and its us: what a recurring long path shares."""
+    path = _path(seen)
+    worst = max(path, key=lambda name: path[name])
+    return {"slowest": worst, "slowest_us": round(path[worst], 1)}
+
+
 def late_samples(at: dict[int, dict[int, int]], gcs: list[tuple[str, int, int, int]],
                  shown: int = 30) -> dict[str, Any]:
     """The samples whose command reached the plant after its next tick, the plant's own test of late.
@@ -154,7 +166,7 @@ def late_samples(at: dict[int, dict[int, int]], gcs: list[tuple[str, int, int, i
     with_gc = 0
     for k in late:
         seen = at[k]
-        path = {f"{STAGES[a]} -> {STAGES[b]}": (seen[b] - seen[a]) / 1e3 for a, b in PATH}
+        path = _path(seen)
         worst = max(path, key=lambda name: path[name])
         slowest[worst] += 1
         overlapping = [{"process": role, "generation": gen, "us": round(dur / 1e3, 1)}
@@ -166,7 +178,8 @@ def late_samples(at: dict[int, dict[int, int]], gcs: list[tuple[str, int, int, i
     whole = [k for k, seen in at.items() if all(p in seen for p in STAGES)]
     worst_paths = heapq.nlargest(20, whole, key=lambda k: at[k][3] - at[k][1])  # state publish to the plant's callback
     return {"late": len(late), "slowest_stage": dict(slowest.most_common()), "with_a_collection": with_gc,
-            "longest_paths": [{"sample": k, "us": round((at[k][3] - at[k][1]) / 1e3, 1)} for k in sorted(worst_paths)],
+            "longest_paths": [{"sample": k, "us": round((at[k][3] - at[k][1]) / 1e3, 1), **_slowest(at[k])}
+                              for k in sorted(worst_paths)],
             "collections": {"runs": len(gcs), "over_0.1ms": sum(g[3] > 100_000 for g in gcs),
                             "longest": [{"process": r, "generation": g, "us": round(d / 1e3, 1)}
                                         for r, g, _, d in longest]},
