@@ -2,7 +2,7 @@
 
 Run: ``python bench/transport_ab.py [--pairs 3]`` (after ``. bin/env.sh``). Under
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (``bin/env.sh``'s default) rmw_fastrtps gives
-every participant shared memory + UDPv4 whatever the Fast DDS profile says; under
+every participant shared memory + UDPv4 (no profile, as ``bin/env.sh`` sets none there); under
 ``SUBNET`` the profile ``config/dds/fastdds_udp_only.xml`` holds (UDPv4 only). Each pair
 runs the raw three-process ring and the three-process stack once each way, back to back, so
 the VM's drift hits both alike. Prints one JSON document: every run and the medians.
@@ -33,6 +33,12 @@ def main() -> int:
     for _ in range(args.pairs):
         for label, discovery in (("shared memory + UDP (LOCALHOST)", "LOCALHOST"), ("UDP only (SUBNET)", "SUBNET")):
             os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery
+            # as bin/env.sh chooses: the UDP-only profile for SUBNET, none (rmw_fastrtps's own) for LOCALHOST
+            if discovery == "SUBNET":
+                os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(ros_bench.ROOT / "config" / "dds"
+                                                                   / "fastdds_udp_only.xml")
+            else:
+                os.environ.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
             ring = ros_bench.ring(3, 3000, "events")
             stack = ros_bench.stack("", 0.3, "events")
             runs.setdefault(f"ring, {label}", []).append(ring)

@@ -20,11 +20,16 @@ export MPLBACKEND="${MPLBACKEND:-Agg}"
 # or rclpy.py in the folder a command is started from must not run (python -P, for every
 # process these scripts start, the nodes included)
 export PYTHONSAFEPATH=1
-# Fast DDS profile (config/dds/fastdds_udp_only.xml: UDPv4, no shared memory). It holds where the
-# discovery range is SUBNET or SYSTEM_DEFAULT (the two-hosts test). Under LOCALHOST, the default
-# here, rmw_fastrtps (Jazzy) replaces the profile's transports with shared memory + UDPv4 (its
-# participant.cpp), so the stack on one host runs over shared memory: a node's participant makes
+# Fast DDS profile (config/dds/fastdds_udp_only.xml: UDPv4, no shared memory) where the discovery
+# range is SUBNET or SYSTEM_DEFAULT (the two-hosts test), none under LOCALHOST, the default here.
+# Under LOCALHOST rmw_fastrtps (Jazzy, its participant.cpp) adds shared memory and a UDPv4 transport
+# of its own to the profile's, and that transport sends every announcement of a participant (every
+# 3 s) to the discovery ports of 32 participant ids on 127.0.0.1; with the profile's UDPv4 beside
+# it each announcement was 64 sendto calls, without it 32 (strace of a node, bench/announce_sends.py,
+# 2026-12-23). On one host the stack runs over shared memory either way: a node's participant makes
 # fastrtps_port* files in /dev/shm (checked 2026-12-18), and the three-process loop ran 1.17x faster
 # that way than over UDP only (bench/transport_ab.py, 2026-12-18; README, The ROS 2 stack).
-export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_sccdc_root/config/dds/fastdds_udp_only.xml}"
+if [ "$ROS_AUTOMATIC_DISCOVERY_RANGE" != LOCALHOST ]; then
+  export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_sccdc_root/config/dds/fastdds_udp_only.xml}"
+fi
 unset _sccdc_u

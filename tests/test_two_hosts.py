@@ -51,8 +51,12 @@ class Hosts:
     link: str  # the veth end in namespace 0
 
     def env(self, side: int) -> dict[str, str]:
+        # UDP only, as between two machines (bin/env.sh names this profile only for SUBNET, and the
+        # suite runs under LOCALHOST): shared memory would join the two namespaces through /dev/shm
         env = dict(os.environ, PYTHONUNBUFFERED="1", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
-                   ROS_STATIC_PEERS=self.addr[1 - side])
+                   ROS_STATIC_PEERS=self.addr[1 - side],
+                   FASTRTPS_DEFAULT_PROFILES_FILE=str(Path(__file__).resolve().parents[1] / "config" / "dds"
+                                                      / "fastdds_udp_only.xml"))
         return env
 
     def argv(self, side: int, argv: list[str]) -> list[str]:

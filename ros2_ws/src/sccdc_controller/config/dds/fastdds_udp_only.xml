@@ -1,9 +1,10 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- Fast DDS profile of the sccdc stack: UDPv4 only, no shared-memory transport. bin/env.sh
-     points FASTRTPS_DEFAULT_PROFILES_FILE here unless one is set. It holds where
+     points FASTRTPS_DEFAULT_PROFILES_FILE here unless one is set, where
      ROS_AUTOMATIC_DISCOVERY_RANGE is SUBNET or SYSTEM_DEFAULT (two hosts). Under LOCALHOST,
-     bin/env.sh's default, rmw_fastrtps (Jazzy) replaces these transports with shared memory +
-     UDPv4, whatever a profile says: on one host the stack runs over shared memory. -->
+     bin/env.sh's default, it names none: rmw_fastrtps (Jazzy) adds shared memory and a UDPv4
+     transport of its own to a profile's, so this one's UDPv4 would only double every
+     announcement's sends (bench/announce_sends.py). -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
