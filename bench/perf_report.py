@@ -99,6 +99,12 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
               f" With the recorder woken by each message (`bag.take_period_s = 0`, as it was until 2026-12-18) "
               f"instead of taking what arrived every 10 ms: {ev['stack_3proc_take_each']:.0f} cycles/s, "
               f"{ev['stack_3proc_take_each'] / ev['ring_3proc']:.2f}x." if "stack_3proc_take_each" in ev else ""),
+          *([f"- The three node processes with the recorder in the controller's process (`--compose "
+             f"recorder,controller`; the ring's three processes and three hops, and rosbag2's recorder runs as a "
+             f"component the same way): {ev['stack_3proc_recorder_in_controller']:.0f} cycles/s, "
+             f"{ev['stack_3proc_recorder_in_controller'] / ev['ring_3proc']:.2f}x the ring — "
+             f"{_verdict(ev['stack_3proc_recorder_in_controller'] / ev['ring_3proc'] >= 0.8)} in this layout."]
+            if "stack_3proc_recorder_in_controller" in ev else []),
           *([f"- The plant beside one process of recorder, ESO and controller (`--compose recorder,eso,controller`): "
              f"{ev['stack_recorder_eso_controller']:.0f} cycles/s, "
              f"{ev['stack_recorder_eso_controller'] / ev['ring_3proc']:.2f}x the 3-process ring and "

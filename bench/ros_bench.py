@@ -136,6 +136,10 @@ def main() -> int:
             # the control process holding the recorder too: the estimate, command and status reach it by
             # call, so only the state and /clock cross to it from the plant's process
             cases.insert(5, ("stack_recorder_eso_controller", stack, ("recorder,eso,controller", duration, executor)))
+            # three processes with the ring's three hops: the recorder in the controller's process, as
+            # rosbag2's recorder runs as a component in another node's process
+            cases.insert(3, ("stack_3proc_recorder_in_controller", stack, ("recorder,controller", duration,
+                                                                            executor)))
         # in rounds, each case once a round: this VM's speed drifts over minutes, and a ratio of
         # two medians is fair only where both cases ran across the same minutes (all of one
         # case's runs before the next's put a ratio's two sides minutes apart)
@@ -148,7 +152,7 @@ def main() -> int:
         for label, got in runs.items():
             row[label] = statistics.median(got)
             row[label + "_spread"] = max(got) - min(got)
-            print(f"{executor + ('+poll' if polling else ''):>11} {label:<26} {row[label]:9.0f} cycles/s  (runs: "
+            print(f"{executor + ('+poll' if polling else ''):>11} {label:<36} {row[label]:9.0f} cycles/s  (runs: "
                   + ", ".join(f"{r:.0f}" for r in got) + ")", flush=True)
         row["stack_3proc_over_ring"] = row["stack_3proc"] / row["ring_3proc"]
         row["composed_over_3proc"] = row["stack_composed"] / row["stack_3proc"]
