@@ -10,7 +10,9 @@ the job. Issue 16's target for the job is the lockstep one, 0.8x the ring. Last 
 ``sccdc simulate config/example1.yaml --controller sccdc --json`` and compares the two
 metrics documents field by field (all but ``wall_s``): the job's claim is that the ROS loop
 is the offline loop. Prints a table and writes ``docs/bench-main-job.json``. Exit 0 when
-the metrics agree, 1 when the job failed or its metrics differ from offline.
+the metrics agree, 1 when the job failed or its metrics differ from offline. ``--compose
+recorder,controller`` runs the same job in the ring's three processes (the recorder in the
+controller's), as ``sccdc run --compose`` does.
 """
 
 from __future__ import annotations
@@ -31,7 +33,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros_bench import loop_rate, ring, stack_env
 from rt_probe import bounded, json_file
 
+from sccdc_controller import runner
 from sccdc_controller.app import guarded
+from sccdc_controller.core.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "example1.yaml"
@@ -43,18 +47,32 @@ def _sccdc(*args: str, env: dict[str, str] | None = None) -> subprocess.Complete
                           text=True, check=False, timeout=3600)
 
 
+def _layout(text: str) -> tuple[str, ...]:
+    """An argparse type: nodes for ``sccdc run --compose``, checked as ``sccdc run`` checks them (exit 2)."""
+    nodes = tuple(n.strip() for n in text.split(","))
+    try:
+        runner.process_groups(False, nodes)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return nodes
+
+
 def differing_fields(ros: dict[str, Any], offline: dict[str, Any]) -> list[str]:
     """The fields of two metrics documents that differ, but the wall time's."""
     keys = (set(ros) | set(offline)) - {"wall_s"}
     return sorted(k for k in keys if ros.get(k) != offline.get(k))
 
 
-def main_job(duration: list[str], out: Path) -> dict[str, Any]:
-    """``sccdc run`` of Example 1 as the README gives it (its outputs in ``out``): times and metrics."""
+def main_job(duration: list[str], out: Path, compose: list[str]) -> dict[str, Any]:
+    """``sccdc run`` of Example 1 as the README gives it (its outputs in ``out``): times and metrics.
+
+    ``compose``: ``sccdc run`` options of another layout (``["--compose", "recorder,controller"]``), or none.
+    """
     env = stack_env("events")  # the nodes' default executor
     bag = out / "bag"
     t0 = time.monotonic()
-    proc = _sccdc("run", str(CONFIG), *duration, "--out", str(out), "--bag", str(bag), "--quiet", env=env)
+    proc = _sccdc("run", str(CONFIG), *duration, *compose, "--out", str(out), "--bag", str(bag), "--quiet",
+                  env=env)
     wall_s = time.monotonic() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"sccdc run exited {proc.returncode}:\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
@@ -69,18 +87,22 @@ def main() -> int:
     ap.add_argument("--ring-cycles", type=bounded(int, 100, 10**6), default=5000)
     ap.add_argument("--duration", type=bounded(float, 0.01, 3600.0),
                     help="a shorter job than the config's 10 s (a quick look; the figures are the full job's)")
+    ap.add_argument("--compose", type=_layout, default=(),
+                    help="nodes to run in one process, as `sccdc run --compose` (default: a process per node, the "
+                         "README's job); e.g. recorder,controller: the ring's three processes")
     # a string default: argparse checks it with the type, as it does a given one
     ap.add_argument("--json", type=json_file, default=str(ROOT / "docs" / "bench-main-job.json"))
     args = ap.parse_args()
     duration = ["--duration", str(args.duration)] if args.duration else []
+    compose = ["--compose", ",".join(args.compose)] if args.compose else []
     when = time.strftime("%Y-%m-%d %H:%M", time.gmtime())
     try:
         print(f"raw three-process ring, {args.repeats} x {args.ring_cycles} cycles", flush=True)
         before = [ring(3, args.ring_cycles, "events") for _ in range(args.repeats)]
         print(f"   {', '.join(f'{r:.0f}' for r in before)} cycles/s", flush=True)
-        print(f"sccdc run {CONFIG.relative_to(ROOT)} {' '.join(duration)}".rstrip(), flush=True)
+        print(f"sccdc run {CONFIG.relative_to(ROOT)} {' '.join(duration + compose)}".rstrip(), flush=True)
         with tempfile.TemporaryDirectory() as tmp:
-            job = main_job(duration, Path(tmp))
+            job = main_job(duration, Path(tmp), compose)
         print(f"   {job['wall_s']:.1f} s in all, {job['loop_s']:.1f} s of loop at {job['cycles_per_s']:.0f} cycles/s",
               flush=True)
         after = [ring(3, args.ring_cycles, "events") for _ in range(args.repeats)]
@@ -98,11 +120,13 @@ def main() -> int:
     ratio = job["cycles_per_s"] / ring_median
     differ = differing_fields(job.pop("metrics"), offline)
     result = {"when_utc": when, "machine": f"{platform.node()} {platform.machine()}, {os.cpu_count()} CPUs",
-              "python": platform.python_version(), "duration": args.duration or "config", "job": job,
+              "python": platform.python_version(), "duration": args.duration or "config",
+              "layout": " | ".join("+".join(g) for g in runner.process_groups(False, args.compose)), "job": job,
               "ring_before": before, "ring_after": after, "ring_median": ring_median,
               "job_over_ring": round(ratio, 3), "target": TARGET, "target_met": ratio >= TARGET,
               "metrics_fields": len(set(offline) - {"wall_s"}), "metrics_differing": differ}
     agree = f"yes, {result['metrics_fields']} fields but wall_s" if not differ else "NO: " + ", ".join(differ)
+    print(f"\nlayout: {result['layout']}")
     print(f"\n| main job in all | loop | cycles/s | ring (median of {2 * args.repeats}) | job / ring | "
           f"metrics = sccdc simulate |\n|---|---|---|---|---|---|\n"
           f"| {job['wall_s']:.1f} s | {job['loop_s']:.1f} s | {job['cycles_per_s']:.0f} | {ring_median:.0f} "

@@ -143,3 +143,14 @@ def test_a_bench_script_stopped_by_sigterm_exits_143_without_a_traceback() -> No
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 128 + signal.SIGTERM, (out, err)
     assert "Traceback" not in err and "interrupted (SIGTERM)" in err
+
+
+def test_the_main_job_bench_refuses_a_layout_sccdc_run_would_refuse_before_any_ring() -> None:
+    import subprocess
+
+    for bad in ("recorder", "recorder,planet", "eso,eso"):
+        proc = subprocess.run([sys.executable, str(ROOT / "bench" / "main_job.py"), "--compose", bad],
+                              capture_output=True, text=True, timeout=60, check=False)
+        assert proc.returncode == 2, (bad, proc.stderr)
+        assert f"--compose {bad}: expected two or more distinct nodes of" in proc.stderr, proc.stderr
+        assert "Traceback" not in proc.stderr and "ring" not in proc.stdout
