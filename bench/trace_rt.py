@@ -9,8 +9,10 @@ row (plant | ESO+controller | recorder, pinned, SCHED_FIFO 50, CPUs polling) and
 median, p90 and p99 of each stage over the samples every stage saw. Then the late samples
 (their command reached the plant after its next tick): for each, every stage of its path,
 the slowest, and the garbage collector's runs in any traced process that overlapped it;
-counted by slowest stage; and the 20 longest paths by sample number, where a cause that
-recurs shows as a period. Nothing of the repository itself is changed: the stamps exist
+counted by slowest stage; the 20 longest paths by sample number, where a cause that
+recurs shows as a period; and, for periods of 1 000 and 3 000 samples, the phases whose
+paths are longest on average (:func:`recurring`), which shows a recurring cause in a noisy
+hour too. Nothing of the repository itself is changed: the stamps exist
 only in the clone.
 """
 
@@ -129,6 +131,10 @@ def read_traces(trace_dir: Path) -> tuple[dict[int, dict[int, int]], list[tuple[
     return at, gcs
 
 
+#: the periods looked for (samples at 1 kHz): the bag's split rotation (1 s), Fast DDS's announcements (3 s)
+RECURRING_PERIODS = (1000, 3000)
+
+
 def stages(at: dict[int, dict[int, int]]) -> dict[str, dict[str, float]]:
     ks = [k for k, seen in at.items() if k > 100 and all(p in seen for p in STAGES)]
     out = {"samples": {"n": float(len(ks))}}
@@ -149,6 +155,32 @@ def _slowest(seen: dict[int, int]) -> dict[str, Any]:
     path = _path(seen)
     worst = max(path, key=lambda name: path[name])
     return {"slowest": worst, "slowest_us": round(path[worst], 1)}
+
+
+def recurring(at: dict[int, dict[int, int]], period: int, shown: int = 3) -> dict[str, Any]:
+    """What recurs every ``period`` samples: the phases (sample number mod ``period``) of longest mean path.
+
+    A cause with a fixed period (Fast DDS's announcements every 3 s are 3 000 samples at
+    1 kHz) lengthens the same phase every time; the host's stalls fall on any phase. Over
+    10^5 cycles each phase is ~33 samples of a 3 000-sample period, so its mean stands out
+    where a few of the longest paths, which a noisy hour fills with stalls, do not show it.
+    The path is the state's publish to the plant's callback.
+    """
+    by_phase: dict[int, list[float]] = collections.defaultdict(list)
+    every: list[float] = []
+    for k, seen in at.items():
+        if k > 100 and all(p in seen for p in STAGES):
+            path_us = (seen[3] - seen[1]) / 1e3
+            by_phase[k % period].append(path_us)
+            every.append(path_us)
+    if not every:
+        return {"period": period, "samples": 0}
+    every.sort()
+    means = {phase: sum(v) / len(v) for phase, v in by_phase.items()}
+    top = heapq.nlargest(shown, means, key=lambda phase: means[phase])
+    return {"period": period, "samples": len(every), "median_path_us": round(every[len(every) // 2], 1),
+            "phases": [{"phase": phase, "mean_path_us": round(means[phase], 1), "samples": len(by_phase[phase])}
+                       for phase in top]}
 
 
 def late_samples(at: dict[int, dict[int, int]], gcs: list[tuple[str, int, int, int]],
@@ -217,7 +249,8 @@ def main() -> int:
         row = json.loads(run.stdout.split("ROW ", 1)[1])
         at, gcs = read_traces(trace_dir)
         doc = {"row": {k: row[k] for k in ("label", "late", "latency_p50_ms", "latency_p99_ms") if k in row},
-               "stages": stages(at), "late": late_samples(at, gcs)}
+               "stages": stages(at), "late": late_samples(at, gcs),
+               "recurring": [recurring(at, period) for period in RECURRING_PERIODS]}
     print(json.dumps(doc, indent=1))
     return 0
 

@@ -154,3 +154,28 @@ def test_the_main_job_bench_refuses_a_layout_sccdc_run_would_refuse_before_any_r
         assert proc.returncode == 2, (bad, proc.stderr)
         assert f"--compose {bad}: expected two or more distinct nodes of" in proc.stderr, proc.stderr
         assert "Traceback" not in proc.stderr and "ring" not in proc.stdout
+
+
+def test_the_trace_finds_the_phase_a_recurring_delay_lengthens_among_random_stalls() -> None:
+    import random
+
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import trace_rt
+    finally:
+        sys.path.remove(str(ROOT / "bench"))
+    # 30 000 samples of a 300 us path; every 3 000th (phase 933) 700 us longer, as an announcement
+    # made them; and 30 stalls of 3 ms anywhere, longer than any of those
+    rng = random.Random(7)
+    stalls = set(rng.sample(range(101, 30_000), 30))
+    at: dict[int, dict[int, int]] = {}
+    for k in range(30_000):
+        path_ns = 300_000 + (700_000 if k % 3000 == 933 else 0) + (3_000_000 if k in stalls else 0)
+        at[k] = {0: 0, 1: 10_000, 2: 20_000, 10: 30_000, 11: 40_000, 12: 50_000, 13: 60_000, 3: 10_000 + path_ns}
+    got = trace_rt.recurring(at, 3000)
+    assert got["median_path_us"] == 300.0
+    # the expected mean of that phase: ten samples of 1 000 us, plus any stall that fell on it
+    hits = [k for k in stalls if k % 3000 == 933]
+    assert got["phases"][0] == {"phase": 933, "mean_path_us": round(1000.0 + 3000.0 * len(hits) / 10, 1),
+                                "samples": 10}
+    assert trace_rt.recurring({}, 3000) == {"period": 3000, "samples": 0}
