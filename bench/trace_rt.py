@@ -166,21 +166,32 @@ def recurring(at: dict[int, dict[int, int]], period: int, shown: int = 3) -> dic
     where a few of the longest paths, which a noisy hour fills with stalls, do not show it.
     The path is the state's publish to the plant's callback.
     """
-    by_phase: dict[int, list[float]] = collections.defaultdict(list)
+    by_phase: dict[int, list[int]] = collections.defaultdict(list)
     every: list[float] = []
     for k, seen in at.items():
         if k > 100 and all(p in seen for p in STAGES):
-            path_us = (seen[3] - seen[1]) / 1e3
-            by_phase[k % period].append(path_us)
-            every.append(path_us)
+            by_phase[k % period].append(k)
+            every.append((seen[3] - seen[1]) / 1e3)
     if not every:
         return {"period": period, "samples": 0}
     every.sort()
-    means = {phase: sum(v) / len(v) for phase, v in by_phase.items()}
+    means = {phase: sum(at[k][3] - at[k][1] for k in ks) / len(ks) / 1e3 for phase, ks in by_phase.items()}
     top = heapq.nlargest(shown, means, key=lambda phase: means[phase])
+    # where the phase's extra time goes: each stage's mean there against its median over all samples
+    paths = {k: _path(at[k]) for ks in by_phase.values() for k in ks}
+    medians_us = {}
+    for name in next(iter(paths.values())):
+        v = sorted(path[name] for path in paths.values())
+        medians_us[name] = v[len(v) // 2]
+
+    def extra(ks: list[int]) -> dict[str, float]:
+        mean = {name: sum(paths[k][name] for k in ks) / len(ks) for name in medians_us}
+        worst = max(mean, key=lambda name: mean[name] - medians_us[name])
+        return {"stage": worst, "over_its_median_us": round(mean[worst] - medians_us[worst], 1)}
+
     return {"period": period, "samples": len(every), "median_path_us": round(every[len(every) // 2], 1),
-            "phases": [{"phase": phase, "mean_path_us": round(means[phase], 1), "samples": len(by_phase[phase])}
-                       for phase in top]}
+            "phases": [{"phase": phase, "mean_path_us": round(means[phase], 1), "samples": len(by_phase[phase]),
+                        "most_over_its_median": extra(by_phase[phase])} for phase in top]}
 
 
 def late_samples(at: dict[int, dict[int, int]], gcs: list[tuple[str, int, int, int]],

@@ -176,6 +176,10 @@ def test_the_trace_finds_the_phase_a_recurring_delay_lengthens_among_random_stal
     assert got["median_path_us"] == 300.0
     # the expected mean of that phase: ten samples of 1 000 us, plus any stall that fell on it
     hits = [k for k in stalls if k % 3000 == 933]
-    assert got["phases"][0] == {"phase": 933, "mean_path_us": round(1000.0 + 3000.0 * len(hits) / 10, 1),
-                                "samples": 10}
+    top = got["phases"][0]
+    assert (top["phase"], top["samples"]) == (933, 10)
+    assert top["mean_path_us"] == round(1000.0 + 3000.0 * len(hits) / 10, 1)
+    # all of it in the last stage, the command's way to the plant (the others are 10 us everywhere)
+    assert top["most_over_its_median"] == {"stage": "command publish returns -> plant callback",
+                                           "over_its_median_us": round(700.0 + 3000.0 * len(hits) / 10, 1)}
     assert trace_rt.recurring({}, 3000) == {"period": 3000, "samples": 0}
