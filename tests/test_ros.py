@@ -912,6 +912,32 @@ def test_a_real_time_recorder_of_its_own_logs_what_it_takes_at_the_middlewares_r
     audit = json.loads((bag / "recording.json").read_text())
     assert audit["topics"]["/plant/state"]["published"] == round(duration / dt) + 1
     assert audit["recorded_equals_published"], audit["topics"]
+    _assert_plant_diagnostics_follow_their_samples_command(bag, round(0.1 / dt))
+
+
+def _assert_plant_diagnostics_follow_their_samples_command(bag: Path, every: int) -> None:
+    """Real time: each due diagnostics of the plant is there, and was published after its sample's command came.
+
+    Published between the sample and its command they held the command's callback
+    (bench/trace_rt.py); the recorder receives the command before the plant's diagnostics
+    that follow it, in one queue.
+    """
+    def ns(stamp: Any) -> int:
+        return int(stamp.sec) * 10**9 + int(stamp.nanosec)
+
+    sample_of: dict[int, int] = {}
+    command_at: dict[int, int] = {}
+    diagnostics_at: dict[int, int] = {}
+    for topic, ts, msg in bags.messages(bag, ("/plant/state", "/controller/command", "/diagnostics")):
+        if topic == "/plant/state":
+            sample_of[ns(msg.header.stamp)] = int(msg.seq)
+        elif topic == "/controller/command":
+            command_at.setdefault(ns(msg.header.stamp), ts)
+        elif any(st.name == "sccdc/plant_sim" for st in msg.status):
+            diagnostics_at.setdefault(ns(msg.header.stamp), ts)
+    due = {stamp for stamp, k in sample_of.items() if k > 0 and k % every == 0 and stamp in command_at}
+    assert due and due <= set(diagnostics_at), (sorted(due), sorted(diagnostics_at))
+    assert all(diagnostics_at[stamp] >= command_at[stamp] for stamp in due)
 
 
 # ------------------------------------------------------------------------------------

@@ -58,6 +58,8 @@ class PlantSimNode(common.StackNode):
         self.cmd_gate = InputGate(self.command_source.topic, {"u": (1,)}, cfg.input_gate.max_abs)
         self.started = False
         self.done = False
+        #: real time: a sample's diagnostics, published once its command is in (:meth:`publish_sample`)
+        self.diagnostics_due: Time | None = None
         self.last_progress_wall = time.monotonic()
         self.realtime = cfg.timing.mode == "realtime"
         self.safe_zero = cfg.watchdog.safe_mode == "zero"
@@ -143,8 +145,17 @@ class PlantSimNode(common.StackNode):
             # after the sample, which the loop waits for: a publish costs each reader a send, and
             # topics carry no order between them (nothing here runs on sim time)
             self.clock_pub.publish(common.ClockOut(st))
+        due, self.diagnostics_due = self.diagnostics_due, None
+        if due is not None:  # no command answered that sample within its period: not held any longer
+            self.publish_diagnostics(due)
         if k % self.cfg.diagnostics.every == 0:
-            self.publish_diagnostics(st)
+            if self.realtime and self.started:
+                # after this sample's command (on_command_rt): built here, between the sample and
+                # its command, they held the command's callback 0.2 ms every diagnostics period,
+                # which made the 1 % of samples behind the latency p99 (bench/trace_rt.py, recurring)
+                self.diagnostics_due = st
+            else:
+                self.publish_diagnostics(st)
         return msg
 
     def publish_diagnostics(self, st: Time) -> None:
@@ -264,6 +275,9 @@ class PlantSimNode(common.StackNode):
         if self.timed_out:
             self.timed_out = False
             self.get_logger().warning(f"commands back at sample {self.plant.k}")
+        if self.diagnostics_due is not None:
+            due, self.diagnostics_due = self.diagnostics_due, None
+            self.publish_diagnostics(due)
 
     def actuator_input(self) -> float:
         """The latest command, or the safe one (untrusted source, or a drive's command timeout).
@@ -308,6 +322,7 @@ class PlantSimNode(common.StackNode):
         self.last_tick_ns = now
         if self.plant.k >= self.last_k:
             self.done = True
+            self.diagnostics_due = None  # the run's last diagnostics follow, of this sample
             self.publish_diagnostics(msg.header.stamp)
             s = self.realtime_stats()
             self.get_logger().info(
