@@ -4,7 +4,8 @@ Run: ``bin/sccdc-bench-ros``. For each executor, in one run: the raw three-hop r
 (``bench/ring.py``) in three processes and in one, and the stack (``sccdc run`` on
 Example 1: 3 node processes + recorder, ``--compose eso,controller``, and ``--composed``, the last two with the
 estimate handed over by call and by topic, ``--handoff``; with EventsExecutor also ``--compose
-recorder,eso,controller``); then EventsExecutor again with
+recorder,eso,controller`` and ``--compose recorder,controller``, the ring's three processes); then
+EventsExecutor again with
 every CPU polling when idle (the PM QoS request of ``realtime.cpu_dma_latency_us = 0``,
 held by the bench for ring and stack alike; skipped where not permitted). The stack's rate is its
 recorder's first-to-last-sample wall time (start-up excluded). Prints a table and writes
