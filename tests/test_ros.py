@@ -916,28 +916,35 @@ def test_a_real_time_recorder_of_its_own_logs_what_it_takes_at_the_middlewares_r
 
 
 def _assert_plant_diagnostics_follow_their_samples_command(bag: Path, every: int) -> None:
-    """Real time: each due diagnostics of the plant is there, and was published after its sample's command came.
+    """Real time: each due diagnostics of the plant is there, published after its sample's command or the next sample.
 
     Published between the sample and its command they held the command's callback
-    (bench/trace_rt.py); the recorder receives the command before the plant's diagnostics
-    that follow it, in one queue.
+    (bench/trace_rt.py). Now they wait for the command, or go out after the next sample where
+    the command was late. The recorder receives what it is sent in one queue, so the bag's
+    receive times keep that order: a diagnostics comes after its command, or after the state
+    that followed its sample (the plant sends that state first).
     """
     def ns(stamp: Any) -> int:
         return int(stamp.sec) * 10**9 + int(stamp.nanosec)
 
     sample_of: dict[int, int] = {}
+    state_at: dict[int, int] = {}
     command_at: dict[int, int] = {}
     diagnostics_at: dict[int, int] = {}
     for topic, ts, msg in bags.messages(bag, ("/plant/state", "/controller/command", "/diagnostics")):
         if topic == "/plant/state":
             sample_of[ns(msg.header.stamp)] = int(msg.seq)
+            state_at.setdefault(int(msg.seq), ts)
         elif topic == "/controller/command":
             command_at.setdefault(ns(msg.header.stamp), ts)
         elif any(st.name == "sccdc/plant_sim" for st in msg.status):
             diagnostics_at.setdefault(ns(msg.header.stamp), ts)
-    due = {stamp for stamp, k in sample_of.items() if k > 0 and k % every == 0 and stamp in command_at}
-    assert due and due <= set(diagnostics_at), (sorted(due), sorted(diagnostics_at))
-    assert all(diagnostics_at[stamp] >= command_at[stamp] for stamp in due)
+    last = max(sample_of.values())
+    due = {stamp: k for stamp, k in sample_of.items() if 0 < k < last and k % every == 0 and stamp in command_at}
+    assert due and set(due) <= set(diagnostics_at), (sorted(due), sorted(diagnostics_at))
+    early = {k: (diagnostics_at[stamp], command_at[stamp], state_at[k + 1]) for stamp, k in due.items()
+             if diagnostics_at[stamp] < min(command_at[stamp], state_at[k + 1])}
+    assert not early, early
 
 
 # ------------------------------------------------------------------------------------
