@@ -49,7 +49,7 @@ def _sccdc(*args: str, env: dict[str, str] | None = None) -> subprocess.Complete
 
 def _layout(text: str) -> tuple[str, ...]:
     """An argparse type: nodes for ``sccdc run --compose``, checked as ``sccdc run`` checks them (exit 2)."""
-    nodes = tuple(n.strip() for n in text.split(","))
+    nodes = runner.compose_nodes(text)
     try:
         runner.process_groups(False, nodes)
     except InputError as exc:
@@ -121,7 +121,7 @@ def main() -> int:
     differ = differing_fields(job.pop("metrics"), offline)
     result = {"when_utc": when, "machine": f"{platform.node()} {platform.machine()}, {os.cpu_count()} CPUs",
               "python": platform.python_version(), "duration": args.duration or "config",
-              "layout": " | ".join("+".join(g) for g in runner.process_groups(False, args.compose)), "job": job,
+              "layout": runner.layout_text(runner.process_groups(False, args.compose)), "job": job,
               "ring_before": before, "ring_after": after, "ring_median": ring_median,
               "job_over_ring": round(ratio, 3), "target": TARGET, "target_met": ratio >= TARGET,
               "metrics_fields": len(set(offline) - {"wall_s"}), "metrics_differing": differ}

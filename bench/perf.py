@@ -267,7 +267,7 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
     from sccdc_controller import analysis, runner
     from sccdc_controller.core.errors import RunError
 
-    layout = " | ".join("+".join(g) for g in runner.process_groups(False, compose))
+    layout = runner.layout_text(runner.process_groups(False, compose))
     polling = pinned and NO_PM_QOS[0] not in extra
     label = (f"{1 / dt_s:g} Hz, {layout}{', pinned + SCHED_FIFO 50' if pinned else ''}"
              f"{' + CPUs polling (PM QoS 0)' if polling else ''}{', recorder unpinned' if pinned else ''}"

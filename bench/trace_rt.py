@@ -135,8 +135,13 @@ def read_traces(trace_dir: Path) -> tuple[dict[int, dict[int, int]], list[tuple[
 RECURRING_PERIODS = (1000, 3000)
 
 
+def _traced(at: dict[int, dict[int, int]]) -> list[int]:
+    """The samples past start-up (k > 100) that every stage saw."""
+    return [k for k, seen in at.items() if k > 100 and all(p in seen for p in STAGES)]
+
+
 def stages(at: dict[int, dict[int, int]]) -> dict[str, dict[str, float]]:
-    ks = [k for k, seen in at.items() if k > 100 and all(p in seen for p in STAGES)]
+    ks = _traced(at)
     out = {"samples": {"n": float(len(ks))}}
     for a, b in PAIRS:
         d = sorted((at[k][b] - at[k][a]) / 1e3 for k in ks)
@@ -157,8 +162,8 @@ def _slowest(seen: dict[int, int]) -> dict[str, Any]:
     return {"slowest": worst, "slowest_us": round(path[worst], 1)}
 
 
-def recurring(at: dict[int, dict[int, int]], period: int, shown: int = 3) -> dict[str, Any]:
-    """What recurs every ``period`` samples: the phases (sample number mod ``period``) of longest mean path.
+def recurring(at: dict[int, dict[int, int]], periods: tuple[int, ...], shown: int = 3) -> list[dict[str, Any]]:
+    """What recurs every period of ``periods``: the phases (sample number mod period) of longest mean path.
 
     A cause with a fixed period (Fast DDS's announcements every 3 s are 3 000 samples at
     1 kHz) lengthens the same phase every time; the host's stalls fall on any phase. Over
@@ -166,32 +171,35 @@ def recurring(at: dict[int, dict[int, int]], period: int, shown: int = 3) -> dic
     where a few of the longest paths, which a noisy hour fills with stalls, do not show it.
     The path is the state's publish to the plant's callback.
     """
-    by_phase: dict[int, list[int]] = collections.defaultdict(list)
-    every: list[float] = []
-    for k, seen in at.items():
-        if k > 100 and all(p in seen for p in STAGES):
-            by_phase[k % period].append(k)
-            every.append((seen[3] - seen[1]) / 1e3)
-    if not every:
-        return {"period": period, "samples": 0}
-    every.sort()
-    means = {phase: sum(at[k][3] - at[k][1] for k in ks) / len(ks) / 1e3 for phase, ks in by_phase.items()}
-    top = heapq.nlargest(shown, means, key=lambda phase: means[phase])
-    # where the phase's extra time goes: each stage's mean there against its median over all samples
-    paths = {k: _path(at[k]) for ks in by_phase.values() for k in ks}
+    ks = _traced(at)
+    if not ks:
+        return [{"period": period, "samples": 0} for period in periods]
+    path_us = {k: (at[k][3] - at[k][1]) / 1e3 for k in ks}
+    median_path_us = sorted(path_us.values())[len(ks) // 2]
+    # where a phase's extra time goes: each stage's mean there against its median over all samples
+    paths = {k: _path(at[k]) for k in ks}
     medians_us = {}
-    for name in next(iter(paths.values())):
+    for name in paths[ks[0]]:
         v = sorted(path[name] for path in paths.values())
         medians_us[name] = v[len(v) // 2]
 
-    def extra(ks: list[int]) -> dict[str, float]:
-        mean = {name: sum(paths[k][name] for k in ks) / len(ks) for name in medians_us}
+    def extra(phase_ks: list[int]) -> dict[str, float]:
+        mean = {name: sum(paths[k][name] for k in phase_ks) / len(phase_ks) for name in medians_us}
         worst = max(mean, key=lambda name: mean[name] - medians_us[name])
         return {"stage": worst, "over_its_median_us": round(mean[worst] - medians_us[worst], 1)}
 
-    return {"period": period, "samples": len(every), "median_path_us": round(every[len(every) // 2], 1),
-            "phases": [{"phase": phase, "mean_path_us": round(means[phase], 1), "samples": len(by_phase[phase]),
-                        "most_over_its_median": extra(by_phase[phase])} for phase in top]}
+    out = []
+    for period in periods:
+        by_phase: dict[int, list[int]] = collections.defaultdict(list)
+        for k in ks:
+            by_phase[k % period].append(k)
+        means = {phase: sum(path_us[k] for k in phase_ks) / len(phase_ks) for phase, phase_ks in by_phase.items()}
+        top = heapq.nlargest(shown, means, key=lambda phase: means[phase])
+        out.append({"period": period, "samples": len(ks), "median_path_us": round(median_path_us, 1),
+                    "phases": [{"phase": phase, "mean_path_us": round(means[phase], 1),
+                                "samples": len(by_phase[phase]), "most_over_its_median": extra(by_phase[phase])}
+                               for phase in top]})
+    return out
 
 
 def late_samples(at: dict[int, dict[int, int]], gcs: list[tuple[str, int, int, int]],
@@ -261,7 +269,7 @@ def main() -> int:
         at, gcs = read_traces(trace_dir)
         doc = {"row": {k: row[k] for k in ("label", "late", "latency_p50_ms", "latency_p99_ms") if k in row},
                "stages": stages(at), "late": late_samples(at, gcs),
-               "recurring": [recurring(at, period) for period in RECURRING_PERIODS]}
+               "recurring": recurring(at, RECURRING_PERIODS)}
     print(json.dumps(doc, indent=1))
     return 0
 

@@ -172,7 +172,7 @@ def test_the_trace_finds_the_phase_a_recurring_delay_lengthens_among_random_stal
     for k in range(30_000):
         path_ns = 300_000 + (700_000 if k % 3000 == 933 else 0) + (3_000_000 if k in stalls else 0)
         at[k] = {0: 0, 1: 10_000, 2: 20_000, 10: 30_000, 11: 40_000, 12: 50_000, 13: 60_000, 3: 10_000 + path_ns}
-    got = trace_rt.recurring(at, 3000)
+    got, = trace_rt.recurring(at, (3000,))
     assert got["median_path_us"] == 300.0
     # the expected mean of that phase: ten samples of 1 000 us, plus any stall that fell on it
     hits = [k for k in stalls if k % 3000 == 933]
@@ -182,4 +182,4 @@ def test_the_trace_finds_the_phase_a_recurring_delay_lengthens_among_random_stal
     # all of it in the last stage, the command's way to the plant (the others are 10 us everywhere)
     assert top["most_over_its_median"] == {"stage": "command publish returns -> plant callback",
                                            "over_its_median_us": round(700.0 + 3000.0 * len(hits) / 10, 1)}
-    assert trace_rt.recurring({}, 3000) == {"period": 3000, "samples": 0}
+    assert trace_rt.recurring({}, (3000,)) == [{"period": 3000, "samples": 0}]

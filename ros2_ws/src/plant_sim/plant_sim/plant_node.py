@@ -145,9 +145,7 @@ class PlantSimNode(common.StackNode):
             # after the sample, which the loop waits for: a publish costs each reader a send, and
             # topics carry no order between them (nothing here runs on sim time)
             self.clock_pub.publish(common.ClockOut(st))
-        due, self.diagnostics_due = self.diagnostics_due, None
-        if due is not None:  # no command answered that sample within its period: not held any longer
-            self.publish_diagnostics(due)
+        self.publish_due_diagnostics()  # no command answered that sample within its period: not held any longer
         if k % self.cfg.diagnostics.every == 0:
             if self.realtime and self.started:
                 # after this sample's command (on_command_rt): built here, between the sample and
@@ -157,6 +155,12 @@ class PlantSimNode(common.StackNode):
             else:
                 self.publish_diagnostics(st)
         return msg
+
+    def publish_due_diagnostics(self) -> None:
+        """Publish the diagnostics held for their sample's command (real time), if any."""
+        due, self.diagnostics_due = self.diagnostics_due, None
+        if due is not None:
+            self.publish_diagnostics(due)
 
     def publish_diagnostics(self, st: Time) -> None:
         level, text = common.gate_level(self.cmd_gate)
@@ -275,9 +279,7 @@ class PlantSimNode(common.StackNode):
         if self.timed_out:
             self.timed_out = False
             self.get_logger().warning(f"commands back at sample {self.plant.k}")
-        if self.diagnostics_due is not None:
-            due, self.diagnostics_due = self.diagnostics_due, None
-            self.publish_diagnostics(due)
+        self.publish_due_diagnostics()
 
     def actuator_input(self) -> float:
         """The latest command, or the safe one (untrusted source, or a drive's command timeout).

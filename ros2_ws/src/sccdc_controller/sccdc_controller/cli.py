@@ -181,11 +181,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not report.feasible:
         print(report.text())
         return 1
-    from .runner import process_groups
+    from .runner import compose_nodes, layout_text, process_groups
 
-    compose = tuple(n.strip() for n in args.compose.split(",") if n.strip()) if args.compose else ()
+    compose = compose_nodes(args.compose) if args.compose else ()
     groups = process_groups(args.composed, compose)
-    mode = "one process (--composed)" if len(groups) == 1 else " | ".join("+".join(g) for g in groups)
+    mode = "one process (--composed)" if len(groups) == 1 else layout_text(groups)
     print(f"sccdc run {args.config} --controller {law}: {cfg.duration_s:g} s, dt {cfg.dt_s:g} s, {mode}; bag {bag}")
     info = run_stack(args.config, law, cfg.duration_s, cfg.dt_s, bag, sets, args.composed,
                      storage=args.storage, quiet=args.quiet, supervisor=args.supervisor, namespace=args.namespace,

@@ -52,6 +52,16 @@ COMPOSED = ("sccdc_controller", "composed")
 NODE_ORDER = ("recorder", "eso", "controller", "plant")
 
 
+def compose_nodes(text: str) -> tuple[str, ...]:
+    """The nodes a ``--compose`` value names ("eso,controller"), blanks dropped; :func:`process_groups` checks them."""
+    return tuple(n.strip() for n in text.split(",") if n.strip())
+
+
+def layout_text(groups: list[list[str]]) -> str:
+    """The processes of a run as one line: "recorder | eso+controller | plant"."""
+    return " | ".join("+".join(g) for g in groups)
+
+
 def process_groups(composed: bool, compose: tuple[str, ...] = ()) -> list[list[str]]:
     """The processes of a run, each the nodes it holds, in start order.
 
