@@ -11,7 +11,7 @@ median, p90 and p99 of each stage over the samples every stage saw. Then the lat
 the slowest, and the garbage collector's runs in any traced process that overlapped it;
 counted by slowest stage; the 20 longest paths by sample number, where a cause that
 recurs shows as a period; and, for periods of 1 000 and 3 000 samples, the phases whose
-paths are longest on average (:func:`recurring`), which shows a recurring cause in a noisy
+median paths are longest (:func:`recurring`), which shows a recurring cause in a noisy
 hour too. Nothing of the repository itself is changed: the stamps exist
 only in the clone.
 """
@@ -163,43 +163,47 @@ def _slowest(seen: dict[int, int]) -> dict[str, Any]:
 
 
 def recurring(at: dict[int, dict[int, int]], periods: tuple[int, ...], shown: int = 3) -> list[dict[str, Any]]:
-    """What recurs every period of ``periods``: the phases (sample number mod period) of longest mean path.
+    """What recurs every period of ``periods``: the phases (sample number mod period) of longest median path.
 
     A cause with a fixed period (Fast DDS's announcements every 3 s are 3 000 samples at
     1 kHz) lengthens the same phase every time; the host's stalls fall on any phase. Over
-    10^5 cycles each phase is ~33 samples of a 3 000-sample period, so its mean stands out
+    10^5 cycles each phase is ~33 samples of a 3 000-sample period, so its median stands out
     where a few of the longest paths, which a noisy hour fills with stalls, do not show it.
-    The path is the state's publish to the plant's callback.
+    The median, not the mean: one burst of 10-25 ms stalls (a trace at 19:18 UTC on
+    2026-12-23) made the longest means of 1 000-sample phases the phases it fell on. The
+    path is the state's publish to the plant's callback.
     """
     ks = _traced(at)
     if not ks:
         return [{"period": period, "samples": 0} for period in periods]
     path_us = {k: (at[k][3] - at[k][1]) / 1e3 for k in ks}
-    median_path_us = sorted(path_us.values())[len(ks) // 2]
-    # where a phase's extra time goes: each stage's mean there against its median over all samples
+    median_path_us = _median(list(path_us.values()))
+    # where a phase's extra time goes: each stage's median there against its median over all samples
     paths = {k: _path(at[k]) for k in ks}
-    medians_us = {}
-    for name in paths[ks[0]]:
-        v = sorted(path[name] for path in paths.values())
-        medians_us[name] = v[len(v) // 2]
+    medians_us = {name: _median([path[name] for path in paths.values()]) for name in paths[ks[0]]}
 
     def extra(phase_ks: list[int]) -> dict[str, float]:
-        mean = {name: sum(paths[k][name] for k in phase_ks) / len(phase_ks) for name in medians_us}
-        worst = max(mean, key=lambda name: mean[name] - medians_us[name])
-        return {"stage": worst, "over_its_median_us": round(mean[worst] - medians_us[worst], 1)}
+        here = {name: _median([paths[k][name] for k in phase_ks]) for name in medians_us}
+        worst = max(here, key=lambda name: here[name] - medians_us[name])
+        return {"stage": worst, "over_its_median_us": round(here[worst] - medians_us[worst], 1)}
 
     out = []
     for period in periods:
         by_phase: dict[int, list[int]] = collections.defaultdict(list)
         for k in ks:
             by_phase[k % period].append(k)
-        means = {phase: sum(path_us[k] for k in phase_ks) / len(phase_ks) for phase, phase_ks in by_phase.items()}
-        top = heapq.nlargest(shown, means, key=lambda phase: means[phase])
+        medians = {phase: _median([path_us[k] for k in phase_ks]) for phase, phase_ks in by_phase.items()}
+        top = heapq.nlargest(shown, medians, key=lambda phase: medians[phase])
         out.append({"period": period, "samples": len(ks), "median_path_us": round(median_path_us, 1),
-                    "phases": [{"phase": phase, "mean_path_us": round(means[phase], 1),
+                    "phases": [{"phase": phase, "median_path_us": round(medians[phase], 1),
                                 "samples": len(by_phase[phase]), "most_over_its_median": extra(by_phase[phase])}
                                for phase in top]})
     return out
+
+
+def _median(values: list[float]) -> float:
+    """The upper median (an element, as the stages' medians above have always been)."""
+    return sorted(values)[len(values) // 2]
 
 
 def late_samples(at: dict[int, dict[int, int]], gcs: list[tuple[str, int, int, int]],

@@ -165,21 +165,25 @@ def test_the_trace_finds_the_phase_a_recurring_delay_lengthens_among_random_stal
     finally:
         sys.path.remove(str(ROOT / "bench"))
     # 30 000 samples of a 300 us path; every 3 000th (phase 933) 700 us longer, as an announcement
-    # made them; and 30 stalls of 3 ms anywhere, longer than any of those
+    # made them; 30 stalls of 3 ms anywhere, longer than any of those; and a burst of 20 samples
+    # of 25 ms, as the host gave a trace on 2026-12-23, which tops any phase's mean
     rng = random.Random(7)
     stalls = set(rng.sample(range(101, 30_000), 30))
+    burst = set(range(20_100, 20_120))
     at: dict[int, dict[int, int]] = {}
     for k in range(30_000):
-        path_ns = 300_000 + (700_000 if k % 3000 == 933 else 0) + (3_000_000 if k in stalls else 0)
+        path_ns = (300_000 + (700_000 if k % 3000 == 933 else 0) + (3_000_000 if k in stalls else 0)
+                   + (25_000_000 if k in burst else 0))
         at[k] = {0: 0, 1: 10_000, 2: 20_000, 10: 30_000, 11: 40_000, 12: 50_000, 13: 60_000, 3: 10_000 + path_ns}
     got, = trace_rt.recurring(at, (3000,))
     assert got["median_path_us"] == 300.0
-    # the expected mean of that phase: ten samples of 1 000 us, plus any stall that fell on it
-    hits = [k for k in stalls if k % 3000 == 933]
     top = got["phases"][0]
-    assert (top["phase"], top["samples"]) == (933, 10)
-    assert top["mean_path_us"] == round(1000.0 + 3000.0 * len(hits) / 10, 1)
+    # ten samples of 1 000 us, a stall on at most a few of them: the phase's median is 1 000 us
+    assert (top["phase"], top["samples"], top["median_path_us"]) == (933, 10, 1000.0)
+    assert sum(1 for k in stalls | burst if k % 3000 == 933) < 5
     # all of it in the last stage, the command's way to the plant (the others are 10 us everywhere)
     assert top["most_over_its_median"] == {"stage": "command publish returns -> plant callback",
-                                           "over_its_median_us": round(700.0 + 3000.0 * len(hits) / 10, 1)}
+                                           "over_its_median_us": 700.0}
+    # the burst's phases come next: one sample of 25 ms among ten moves a median no more than a stall does
+    assert all(p["median_path_us"] == 300.0 for p in got["phases"][1:])
     assert trace_rt.recurring({}, (3000,)) == [{"period": 3000, "samples": 0}]
