@@ -169,7 +169,7 @@ def recurring(at: dict[int, dict[int, int]], periods: tuple[int, ...], shown: in
     1 kHz) lengthens the same phase every time; the host's stalls fall on any phase. Over
     10^5 cycles each phase is ~33 samples of a 3 000-sample period, so its median stands out
     where a few of the longest paths, which a noisy hour fills with stalls, do not show it.
-    The median, not the mean: one burst of 10-25 ms stalls (a trace at 19:18 UTC on
+    The median, not the mean: one burst of 10-25 ms stalls (a trace at 19:17 UTC on
     2026-12-23) made the longest means of 1 000-sample phases the phases it fell on. The
     path is the state's publish to the plant's callback.
     """
