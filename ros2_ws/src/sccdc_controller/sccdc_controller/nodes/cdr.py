@@ -59,7 +59,7 @@ def _header(data: bytes) -> tuple[int, int]:
     What follows the Header in every message read here starts with a uint64.
     """
     _check(data)
-    sec, nsec, length = _HEADER.unpack_from(data, 4)  # ints already: an int() generator over them doubled the call
+    sec, nsec, length = _HEADER.unpack_from(data, 4)  # ints already; an int() generator cost more than the rest
     if length > len(data):
         raise CdrError("truncated header")
     return sec * 1_000_000_000 + nsec, _align(16 + length, 8)
