@@ -10,6 +10,18 @@ def _verdict(ok: bool) -> str:
     return "met" if ok else "**missed**"
 
 
+def _x(ratio: float, target: float) -> str:
+    """``ratio`` as "0.77x", with more digits where two would round it onto the other side of ``target``.
+
+    Two decimals printed 0.796 as "0.80x" beside a 0.8x target it missed (2026-12-23 18:48).
+    """
+    for digits in range(2, 7):
+        text = f"{ratio:.{digits}f}"
+        if (float(text) >= target) == (ratio >= target):
+            return text + "x"
+    return f"{ratio!r}x"
+
+
 def write_report(doc: dict[str, Any], path: Path) -> None:
     wall = doc.get("wall_s") or 0.0  # 0: the full run stopped in a section (which --only reran)
     took = f"{wall:.0f} s" if wall > 0 else "its wall time not recorded: it stopped in a section, rerun since"
@@ -95,14 +107,14 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
     L += ["", f"The loop runs EventsExecutor; SingleThreadedExecutor is what a typical rclpy node gets "
           f"(loop 3 proc: {ros['single']['stack_3proc']:.0f} vs {ev['stack_3proc']:.0f} cycles/s).", "",
           f"- Target: 3 processes at least 0.8x the raw ring — {_verdict(ev['stack_3proc_over_ring'] >= 0.8)} "
-          f"({ev['stack_3proc_over_ring']:.2f}x)." + (
+          f"({_x(ev['stack_3proc_over_ring'], 0.8)})." + (
               f" With the recorder woken by each message (`bag.take_period_s = 0`, as it was until 2026-12-18) "
               f"instead of taking what arrived every 10 ms: {ev['stack_3proc_take_each']:.0f} cycles/s, "
-              f"{ev['stack_3proc_take_each'] / ev['ring_3proc']:.2f}x." if "stack_3proc_take_each" in ev else ""),
+              f"{_x(ev['stack_3proc_take_each'] / ev['ring_3proc'], 0.8)}." if "stack_3proc_take_each" in ev else ""),
           *([f"- The three node processes with the recorder in the controller's process (`--compose "
              f"recorder,controller`; the ring's three processes and three hops, and rosbag2's recorder runs as a "
              f"component the same way): {ev['stack_3proc_recorder_in_controller']:.0f} cycles/s, "
-             f"{ev['stack_3proc_recorder_in_controller'] / ev['ring_3proc']:.2f}x the ring — "
+             f"{_x(ev['stack_3proc_recorder_in_controller'] / ev['ring_3proc'], 0.8)} the ring — "
              f"{_verdict(ev['stack_3proc_recorder_in_controller'] / ev['ring_3proc'] >= 0.8)} in this layout."]
             if "stack_3proc_recorder_in_controller" in ev else []),
           *([f"- The plant beside one process of recorder, ESO and controller (`--compose recorder,eso,controller`): "
@@ -112,12 +124,13 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
              "(only the state and `/clock` cross processes to the recorder; the estimate, command and status reach "
              "it by call)."] if "stack_recorder_eso_controller" in ev else []),
           f"- Target: composed at least 0.5x the 1-process ring — "
-          f"{_verdict(ev['composed_over_ring_1proc'] >= 0.5)} ({ev['composed_over_ring_1proc']:.2f}x).", ""]
+          f"{_verdict(ev['composed_over_ring_1proc'] >= 0.5)} ({_x(ev['composed_over_ring_1proc'], 0.5)}).", ""]
     poll = ros.get("events, CPUs polling")
     if poll:
         L += [f"With every CPU polling when idle (PM QoS 0, held by the bench for ring and stack alike): 3 processes "
-              f"{poll['stack_3proc_over_ring']:.2f}x the ring ({poll['stack_3proc']:.0f} vs {poll['ring_3proc']:.0f}), "
-              f"composed {poll['composed_over_ring_1proc']:.2f}x the 1-process ring.", ""]
+              f"{_x(poll['stack_3proc_over_ring'], 0.8)} the ring "
+              f"({poll['stack_3proc']:.0f} vs {poll['ring_3proc']:.0f}), "
+              f"composed {_x(poll['composed_over_ring_1proc'], 0.5)} the 1-process ring.", ""]
     L += ["## 5. Real time (Example 2; the run's own `realtime` metrics)", "",
           "| rate, processes | cycles | late | late per 10^5 | jitter p50 / p99 ms | latency p50 / p99 ms | "
           "safe-mode entries | samples without status | messages the recorder lost |",
@@ -168,8 +181,8 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
                  f"{r['dask_overhead_ms_per_run']:.2f} |")
     top = doc["sweep"][-1]
     L += ["", f"- Target: {top['runs']} runs on a 2-worker LocalCluster at least 1.8x one worker — "
-          f"{_verdict(top['dask_speedup_2w'] >= 1.8)} ({top['dask_speedup_2w']:.2f}x); local processes "
-          f"{top['speedup_2w']:.2f}x.", ""]
+          f"{_verdict(top['dask_speedup_2w'] >= 1.8)} ({_x(top['dask_speedup_2w'], 1.8)}); local processes "
+          f"{_x(top['speedup_2w'], 1.8)}.", ""]
     prof = doc.get("profile")
     if prof:
         L += [f"## 7. What bounds the ROS loop: cProfile of `--composed` ({prof['cycles']} cycles, "

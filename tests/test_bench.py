@@ -187,3 +187,18 @@ def test_the_trace_finds_the_phase_a_recurring_delay_lengthens_among_random_stal
     # the burst's phases come next: one sample of 25 ms among ten moves a median no more than a stall does
     assert all(p["median_path_us"] == 300.0 for p in got["phases"][1:])
     assert trace_rt.recurring({}, (3000,)) == [{"period": 3000, "samples": 0}]
+
+
+def test_a_reported_ratio_never_rounds_onto_the_other_side_of_its_target() -> None:
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import perf_report
+    finally:
+        sys.path.remove(str(ROOT / "bench"))
+    assert perf_report._x(0.7958, 0.8) == "0.796x"  # two decimals would print 0.80x beside "missed"
+    assert perf_report._x(0.79996, 0.8) == "0.79996x"
+    assert perf_report._x(0.77, 0.8) == "0.77x" and perf_report._x(0.8, 0.8) == "0.80x"
+    assert perf_report._x(1.8049, 1.8) == "1.80x"  # above stays above: 1.80 >= 1.8
+    for ratio, target in ((0.7951, 0.8), (0.79949, 0.8), (0.7999999, 0.8), (1.7951, 1.8), (0.4996, 0.5)):
+        shown = float(perf_report._x(ratio, target).rstrip("x"))
+        assert (shown >= target) == (ratio >= target), (ratio, shown)
