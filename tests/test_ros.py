@@ -1423,6 +1423,30 @@ def test_string_overrides_reach_a_node_as_strings_whatever_they_look_like(ros_co
         node.destroy_node()
 
 
+@pytest.mark.parametrize("sim_time", [False, True])
+def test_a_nodes_cheap_clock_reads_its_ros_clock_and_use_sim_time_cannot_change_under_it(
+        ros_context: Any, sim_time: bool) -> None:
+    from rclpy.parameter import Parameter
+
+    from sccdc_controller.nodes.controller_node import ControllerNode
+
+    ros_context(EXAMPLES / "example2.yaml", ["timing.mode:=realtime", f"use_sim_time:={str(sim_time).lower()}"])
+    node = ControllerNode()
+    try:
+        clock = node.get_clock()
+        assert clock.ros_time_is_active == sim_time
+        before = clock.now().nanoseconds
+        ours = node.clock_ns()
+        after = clock.now().nanoseconds
+        assert before <= ours <= after  # sim time: 0 throughout, as no /clock was published
+        assert (ours == 0) == sim_time
+        result = node.set_parameters([Parameter("use_sim_time", value=not sim_time)])[0]
+        assert not result.successful and "use_sim_time" in result.reason
+        assert clock.ros_time_is_active == sim_time
+    finally:
+        node.destroy_node()
+
+
 def test_a_real_time_recording_that_lost_the_runs_last_samples_ends_when_the_loop_goes_quiet_and_counts_them(
         tmp_path: Path, ros_context: Callable[[Path, list[str]], None]) -> None:
     from sccdc_controller.nodes.common import make_executor

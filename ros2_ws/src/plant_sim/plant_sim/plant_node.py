@@ -123,7 +123,7 @@ class PlantSimNode(common.StackNode):
 
     # -- samples ------------------------------------------------------------------------
     def now_ns(self) -> int:
-        return int(self.get_clock().now().nanoseconds)
+        return self.clock_ns()
 
     def stamp_now(self, t_s: float) -> Time:
         """One time base per run: sim time in lockstep, the wall clock in real time."""

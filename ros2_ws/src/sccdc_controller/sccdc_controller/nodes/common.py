@@ -30,6 +30,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import ROSClock
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -228,6 +229,23 @@ def stamp_ns(msg: Any) -> int:
     """Nanoseconds of a message's ``header.stamp``."""
     st = msg.header.stamp
     return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+
+
+def ros_clock_ns(node: Node) -> Callable[[], int]:
+    """A reader of ``node``'s ROS clock in ns: ``time.time_ns`` where that clock is the system clock.
+
+    With ``use_sim_time`` false, rcl's ROS time is the system time (``CLOCK_REALTIME``),
+    which ``time.time_ns`` reads too, for 0.1 µs a call against 6.2 for
+    ``get_clock().now()``, which builds and checks a ``Time`` (on the project's VM). A real-time
+    cycle reads the clock three times (the plant's stamp, the controller's watchdog, the plant's
+    latency at the command), the first two on the way from the sample to its command. A stack node
+    refuses ``use_sim_time`` at runtime (:meth:`StackNode._on_set`: it is not in the schema),
+    so what is read here at construction holds for the node's life; with sim time, the clock itself.
+    """
+    clock = node.get_clock()
+    if isinstance(clock, ROSClock) and not clock.ros_time_is_active:
+        return time.time_ns
+    return lambda: clock.now().nanoseconds
 
 
 def stamp(t_s: float) -> Time:
@@ -679,6 +697,8 @@ class StackNode(Node):
         super().__init__(node_name, automatically_declare_parameters_from_overrides=True, **kwargs)
         self.tap = tap
         self.cfg = declare_config(self)
+        #: the ROS clock in ns, read cheaply (:func:`ros_clock_ns`)
+        self.clock_ns = ros_clock_ns(self)
         self._proposed: cfgmod.Config | None = None
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)

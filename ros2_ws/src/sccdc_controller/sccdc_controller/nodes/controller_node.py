@@ -235,7 +235,7 @@ class ControllerNode(common.StackNode):
 
     def now_s(self) -> float:
         # the ROS clock: system time in real time, the clock the plant stamps its samples with
-        return float(self.get_clock().now().nanoseconds) * 1e-9
+        return float(self.clock_ns()) * 1e-9
 
     def try_step(self) -> None:
         st, est = self.state, self.estimate
