@@ -3,7 +3,8 @@
 Run: ``python bench/main_job.py`` (after ``. bin/env.sh``; about 2-5 minutes on the
 project's 2-vCPU VM). It runs the raw three-process ring (``bench/ring.py``, as
 ``bench/ros_bench.py`` does) ``--repeats`` times, then ``sccdc run config/example1.yaml``
-(the main job: 100 000 lockstep cycles, a process per node and the recorder), then the ring
+(the main job: 100 000 lockstep cycles in ``sccdc run``'s lockstep layout, the plant, the ESO and the
+controller each in a process, the recorder in the controller's), then the ring
 again, so the job's loop rate is set beside rings of the same minutes: this VM's speed
 moves several-fold from one hour to the next, and a ring of another hour says nothing about
 the job. Issue 16's target for the job is the lockstep one, 0.8x the ring. Last it runs
@@ -11,8 +12,8 @@ the job. Issue 16's target for the job is the lockstep one, 0.8x the ring. Last 
 metrics documents field by field (all but ``wall_s``): the job's claim is that the ROS loop
 is the offline loop. Prints a table and writes ``docs/bench-main-job.json``. Exit 0 when
 the metrics agree, 1 when the job failed or its metrics differ from offline. ``--compose
-recorder,controller`` runs the same job in the ring's three processes (the recorder in the
-controller's), as ``sccdc run --compose`` does.
+none`` runs the same job with the recorder in a process of its own (``sccdc run``'s layout
+until 2026-12-23), and any other layout as ``sccdc run --compose`` does.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def differing_fields(ros: dict[str, Any], offline: dict[str, Any]) -> list[str]:
 def main_job(duration: list[str], out: Path, compose: list[str]) -> dict[str, Any]:
     """``sccdc run`` of Example 1 as the README gives it (its outputs in ``out``): times and metrics.
 
-    ``compose``: ``sccdc run`` options of another layout (``["--compose", "recorder,controller"]``), or none.
+    ``compose``: ``sccdc run`` options of another layout (``["--compose", "none"]``), or none for its default.
     """
     env = stack_env("events")  # the nodes' default executor
     bag = out / "bag"
@@ -87,14 +88,15 @@ def main() -> int:
     ap.add_argument("--ring-cycles", type=bounded(int, 100, 10**6), default=5000)
     ap.add_argument("--duration", type=bounded(float, 0.01, 3600.0),
                     help="a shorter job than the config's 10 s (a quick look; the figures are the full job's)")
-    ap.add_argument("--compose", type=_layout, default=(),
-                    help="nodes to run in one process, as `sccdc run --compose` (default: a process per node, the "
-                         "README's job); e.g. recorder,controller: the ring's three processes")
+    ap.add_argument("--compose", type=_layout,
+                    help="nodes to run in one process, as `sccdc run --compose` (default: sccdc run's, the README's "
+                         "job: recorder,controller in lockstep); none: a process per node")
     # a string default: argparse checks it with the type, as it does a given one
     ap.add_argument("--json", type=json_file, default=str(ROOT / "docs" / "bench-main-job.json"))
     args = ap.parse_args()
     duration = ["--duration", str(args.duration)] if args.duration else []
-    compose = ["--compose", ",".join(args.compose)] if args.compose else []
+    compose = [] if args.compose is None else ["--compose", ",".join(args.compose) or runner.SEPARATE]
+    nodes = runner.chosen_compose(None, "lockstep") if args.compose is None else args.compose
     when = time.strftime("%Y-%m-%d %H:%M", time.gmtime())
     try:
         print(f"raw three-process ring, {args.repeats} x {args.ring_cycles} cycles", flush=True)
@@ -121,7 +123,7 @@ def main() -> int:
     differ = differing_fields(job.pop("metrics"), offline)
     result = {"when_utc": when, "machine": f"{platform.node()} {platform.machine()}, {os.cpu_count()} CPUs",
               "python": platform.python_version(), "duration": args.duration or "config",
-              "layout": runner.layout_text(runner.process_groups(False, args.compose)), "job": job,
+              "layout": runner.layout_text(runner.process_groups(False, nodes)), "job": job,
               "ring_before": before, "ring_after": after, "ring_median": ring_median,
               "job_over_ring": round(ratio, 3), "target": TARGET, "target_met": ratio >= TARGET,
               "metrics_fields": len(set(offline) - {"wall_s"}), "metrics_differing": differ}

@@ -11,7 +11,8 @@ Run: ``bin/sccdc-perf`` (a few minutes; writes ``docs/performance.md`` and
    ``scipy.integrate.solve_ivp`` driving the same sampled-data loop, and the direct-call
    floor (plant, ESO and law replaced by trivial functions);
 4. ROS lockstep loop: ``bench/ros_bench.py`` (raw rings vs the loop, both executors);
-5. real time at 1 kHz and 500 Hz: period jitter, state-to-command latency and missed
+5. real time at 1 kHz and 500 Hz (the target rows with the law compiled, ``controller.backend:
+   native``; the Python law beside them): period jitter, state-to-command latency and missed
    deadlines, from the recorded bag; and the machine's own floor under them, a
    cyclictest-like probe with nothing of the stack (``bench/rt_probe.py``);
 6. sweep scaling: M = 1, 10, 100, 1000 runs of Example 1 with 1 and 2 workers;
@@ -254,6 +255,9 @@ def ros_lockstep(cycles: int, repeats: int) -> dict[str, Any]:
 PINNED = ["realtime.cpu_plant=0", "realtime.cpu_control=1", "realtime.fifo_priority=50",
           "realtime.cpu_dma_latency_us=0"]
 NO_PM_QOS = ("realtime.cpu_dma_latency_us=-1",)
+#: the target rows' law compiled (bitwise equal to the Python law), as a robot at 1 kHz would run it:
+#: 8.5 against 3.1 us a controller step warm on the project's VM, paid on every sample's path
+NATIVE = ("controller.backend=native",)
 
 
 def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, handoff: bool = True,
@@ -406,11 +410,14 @@ def main() -> int:
         "offline": offline,
         "ros": lambda: ros_lockstep(1000 if args.quick else 3000, 1 if args.quick else 3),
         # the targets: 1 kHz as a robot deploys (driver | control process | recorder), three
-        # processes at 500 Hz, each over 10^5 cycles; then the same without pinning, and 200 Hz
-        # (the rate of the fault-injection tests)
+        # processes at 500 Hz, each over 10^5 cycles with the law compiled; the law in Python
+        # beside them, and the rows that change one thing against that; then the same without
+        # pinning, and 200 Hz (the rate of the fault-injection tests)
         "realtime": lambda: [
-            realtime(5000 if args.quick else 100_000, 1e-3, ("eso", "controller"), True),
-            realtime(5000 if args.quick else 100_000, 2e-3, (), True),
+            realtime(5000 if args.quick else 100_000, 1e-3, ("eso", "controller"), True, extra=NATIVE),
+            realtime(5000 if args.quick else 100_000, 2e-3, (), True, extra=NATIVE),
+            # the law in Python (the examples' controller.backend), as the 10^5 rows ran until 2026-12-23
+            realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True),
             # the in-process handoff's share, side by side: the control process with the estimate by topic
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True, handoff=False),
             # the idle CPUs' share, side by side: the first row with the CPUs halting when idle

@@ -10,6 +10,31 @@ def _verdict(ok: bool) -> str:
     return "met" if ok else "**missed**"
 
 
+#: the ROS bench's case of ``sccdc run``'s lockstep layout (runner.LOCKSTEP_COMPOSE)
+_REC_IN_CTL = "stack_3proc_recorder_in_controller"
+
+
+def _lockstep_target(ev: dict[str, Any]) -> list[str]:
+    """The lockstep target's lines: judged on ``sccdc run``'s layout, the recorder's own process beside it.
+
+    A report of a run before that layout was measured (no such case) judges the recorder's own process.
+    """
+    apart = (f"{ev['stack_3proc']:.0f} cycles/s, {_x(ev['stack_3proc_over_ring'], 0.8)} the ring"
+             + (f"; with the recorder woken by each message (`bag.take_period_s = 0`, as it was until 2026-12-18) "
+                f"instead of taking what arrived every 10 ms: {ev['stack_3proc_take_each']:.0f} cycles/s, "
+                f"{_x(ev['stack_3proc_take_each'] / ev['ring_3proc'], 0.8)}" if "stack_3proc_take_each" in ev else ""))
+    if _REC_IN_CTL not in ev:
+        return [f"- Target: 3 processes at least 0.8x the raw ring — {_verdict(ev['stack_3proc_over_ring'] >= 0.8)} "
+                f"(3 processes + recorder: {apart})."]
+    ratio = ev[_REC_IN_CTL] / ev["ring_3proc"]
+    return [f"- Target: 3 processes at least 0.8x the raw ring — {_verdict(ratio >= 0.8)} in `sccdc run`'s lockstep "
+            f"layout, the recorder in the controller's process (`--compose recorder,controller`: the ring's three "
+            f"processes, as rosbag2's recorder runs as a component in another node's process): "
+            f"{ev[_REC_IN_CTL]:.0f} cycles/s, {_x(ratio, 0.8)} the ring.",
+            f"- The recorder in a fourth process of its own (`--compose none`, `sccdc run`'s lockstep layout until "
+            f"2026-12-23): {apart}."]
+
+
 def _x(ratio: float, target: float) -> str:
     """``ratio`` as "0.77x", with more digits where two would round it onto the other side of ``target``.
 
@@ -87,8 +112,9 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           f"{e1['native_steps_per_s'] / e1['solve_ivp_steps_per_s']:.1f}x.", ""]
     ros = doc["ros"]["results"]
     L += ["## 4. ROS lockstep loop (cycles per second; medians of runs made in rounds of every case, Example 1)", "",
-          "| executor | raw ring, 3 proc | loop, 3 proc | loop / ring | plant \\| ESO+controller | raw ring, 1 proc "
-          "| composed | composed / 3 proc | composed / ring 1 proc |", "|---|---|---|---|---|---|---|---|---|"]
+          "| executor | raw ring, 3 proc | loop, 3 proc + recorder | loop / ring | plant \\| ESO+controller "
+          "| raw ring, 1 proc | composed | composed / 3 proc | composed / ring 1 proc |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for ex, r in ros.items():
         L.append(f"| {ex} | {r['ring_3proc']:.0f} | {r['stack_3proc']:.0f} | {r['stack_3proc_over_ring']:.2f} | "
                  f"{r.get('stack_eso_controller', float('nan')):.0f} | "
@@ -105,18 +131,8 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
                      f"{r['stack_composed_topic']:.0f} | {r['composed_call_over_topic']:.2f} |")
     ev = ros["events"]
     L += ["", f"The loop runs EventsExecutor; SingleThreadedExecutor is what a typical rclpy node gets "
-          f"(loop 3 proc: {ros['single']['stack_3proc']:.0f} vs {ev['stack_3proc']:.0f} cycles/s).", "",
-          f"- Target: 3 processes at least 0.8x the raw ring — {_verdict(ev['stack_3proc_over_ring'] >= 0.8)} "
-          f"({_x(ev['stack_3proc_over_ring'], 0.8)})." + (
-              f" With the recorder woken by each message (`bag.take_period_s = 0`, as it was until 2026-12-18) "
-              f"instead of taking what arrived every 10 ms: {ev['stack_3proc_take_each']:.0f} cycles/s, "
-              f"{_x(ev['stack_3proc_take_each'] / ev['ring_3proc'], 0.8)}." if "stack_3proc_take_each" in ev else ""),
-          *([f"- The three node processes with the recorder in the controller's process (`--compose "
-             f"recorder,controller`; the ring's three processes and three hops, and rosbag2's recorder runs as a "
-             f"component the same way): {ev['stack_3proc_recorder_in_controller']:.0f} cycles/s, "
-             f"{_x(ev['stack_3proc_recorder_in_controller'] / ev['ring_3proc'], 0.8)} the ring — "
-             f"{_verdict(ev['stack_3proc_recorder_in_controller'] / ev['ring_3proc'] >= 0.8)} in this layout."]
-            if "stack_3proc_recorder_in_controller" in ev else []),
+          f"(loop 3 proc + recorder: {ros['single']['stack_3proc']:.0f} vs {ev['stack_3proc']:.0f} cycles/s).", "",
+          *_lockstep_target(ev),
           *([f"- The plant beside one process of recorder, ESO and controller (`--compose recorder,eso,controller`): "
              f"{ev['stack_recorder_eso_controller']:.0f} cycles/s, "
              f"{ev['stack_recorder_eso_controller'] / ev['ring_3proc']:.2f}x the 3-process ring and "
@@ -127,8 +143,11 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
           f"{_verdict(ev['composed_over_ring_1proc'] >= 0.5)} ({_x(ev['composed_over_ring_1proc'], 0.5)}).", ""]
     poll = ros.get("events, CPUs polling")
     if poll:
-        L += [f"With every CPU polling when idle (PM QoS 0, held by the bench for ring and stack alike): 3 processes "
-              f"{_x(poll['stack_3proc_over_ring'], 0.8)} the ring "
+        in_controller = (f"3 processes, the recorder in the controller's, "
+                         f"{_x(poll[_REC_IN_CTL] / poll['ring_3proc'], 0.8)} the ring ({poll[_REC_IN_CTL]:.0f}); "
+                         if _REC_IN_CTL in poll else "")
+        L += [f"With every CPU polling when idle (PM QoS 0, held by the bench for ring and stack alike): "
+              f"{in_controller}3 processes + recorder {_x(poll['stack_3proc_over_ring'], 0.8)} the ring "
               f"({poll['stack_3proc']:.0f} vs {poll['ring_3proc']:.0f}), "
               f"composed {_x(poll['composed_over_ring_1proc'], 0.5)} the 1-process ring.", ""]
     L += ["## 5. Real time (Example 2; the run's own `realtime` metrics)", "",

@@ -2,9 +2,10 @@
 
 Run: ``bin/sccdc-bench-ros``. For each executor, in one run: the raw three-hop ring
 (``bench/ring.py``) in three processes and in one, and the stack (``sccdc run`` on
-Example 1: 3 node processes + recorder, ``--compose eso,controller``, and ``--composed``, the last two with the
-estimate handed over by call and by topic, ``--handoff``; with EventsExecutor also ``--compose
-recorder,eso,controller`` and ``--compose recorder,controller``, the ring's three processes); then
+Example 1: 3 node processes + recorder (``--compose none``), ``--compose eso,controller``, and ``--composed``,
+the last two with the estimate handed over by call and by topic, ``--handoff``; with EventsExecutor also
+``--compose recorder,controller``, the ring's three processes and ``sccdc run``'s lockstep default, and
+``--compose recorder,eso,controller``); then
 EventsExecutor again with
 every CPU polling when idle (the PM QoS request of ``realtime.cpu_dma_latency_us = 0``,
 held by the bench for ring and stack alike; skipped where not permitted). The stack's rate is its
@@ -27,6 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from sccdc_controller import runner
 from sccdc_controller.app import guarded
 from sccdc_controller.core.errors import ConfigError
 from sccdc_controller.pmqos import hold_cpu_latency, release_cpu_latency
@@ -92,8 +94,8 @@ def stack(layout: str, duration_s: float, executor: str, handoff: str = "call", 
             cmd += ["--set", override]
         if layout == "composed":
             cmd.append("--composed")
-        elif layout:
-            cmd += ["--compose", layout]
+        else:  # "": a process per node, which is not sccdc run's lockstep default (runner.LOCKSTEP_COMPOSE)
+            cmd += ["--compose", layout or runner.SEPARATE]
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=False)
         if proc.returncode != 0:
             raise RuntimeError(f"sccdc run failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
@@ -137,10 +139,11 @@ def main() -> int:
             # the control process holding the recorder too: the estimate, command and status reach it by
             # call, so only the state and /clock cross to it from the plant's process
             cases.insert(5, ("stack_recorder_eso_controller", stack, ("recorder,eso,controller", duration, executor)))
-            # three processes with the ring's three hops: the recorder in the controller's process, as
-            # rosbag2's recorder runs as a component in another node's process
-            cases.insert(3, ("stack_3proc_recorder_in_controller", stack, ("recorder,controller", duration,
-                                                                            executor)))
+        if executor == "events":
+            # three processes with the ring's three hops, sccdc run's lockstep layout: the recorder in the
+            # controller's process, as rosbag2's recorder runs as a component in another node's process
+            cases.insert(3 if not polling else 2, ("stack_3proc_recorder_in_controller", stack,
+                                                   ("recorder,controller", duration, executor)))
         # in rounds, each case once a round: this VM's speed drifts over minutes, and a ratio of
         # two medians is fair only where both cases ran across the same minutes (all of one
         # case's runs before the next's put a ratio's two sides minutes apart)

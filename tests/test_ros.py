@@ -1090,7 +1090,8 @@ def test_a_signal_to_sccdc_run_stops_every_node_by_pid_and_keeps_the_bag(sig: st
     try:
         assert running.wait(60), "the loop did not start:\n" + "".join(err[-30:])
         nodes = _children(proc.pid)
-        assert len(nodes) == 4, f"expected plant, ESO, controller and recorder, found PIDs {nodes}"
+        # sccdc run's lockstep layout: plant | ESO | controller+recorder
+        assert len(nodes) == 3, f"expected plant, ESO, and controller with the recorder, found PIDs {nodes}"
         proc.send_signal(signum)
         proc.wait(timeout=30)
     finally:
@@ -1252,6 +1253,19 @@ def test_a_supervisor_trip_ends_the_run_at_once_with_exit_1_and_writes_every_res
     assert report.returncode == 1 and "Traceback" not in report.stderr, report.stderr[-2000:]
     figure("stop_supervisor_trip", wall, f"supervisor trip: the run ended in {wall:.1f} s (start-up included) with "
                                          "exit 1, bag, run.json, metrics and plots written; report reads the bag")
+
+
+def test_sccdc_run_records_in_the_controllers_process_in_lockstep_and_apart_in_real_time_unless_told() -> None:
+    from sccdc_controller.core.errors import InputError
+
+    assert runner.process_groups(False, runner.chosen_compose(None, "lockstep")) == [
+        ["recorder", "controller"], ["eso"], ["plant"]]
+    separate = [["recorder"], ["eso"], ["controller"], ["plant"]]
+    assert runner.process_groups(False, runner.chosen_compose(None, "realtime")) == separate
+    assert runner.process_groups(False, runner.chosen_compose("none", "lockstep")) == separate
+    assert runner.chosen_compose("eso,controller", "lockstep") == ("eso", "controller")
+    with pytest.raises(InputError, match="two or more distinct nodes"):
+        runner.process_groups(False, runner.chosen_compose("none,eso", "lockstep"))
 
 
 @pytest.mark.parametrize("handoff", [True, False], ids=["estimate_by_call", "estimate_by_topic"])

@@ -6,9 +6,10 @@
 ``sccdc simulate CONFIG --controller NAME [--duration S] [--dt S] [--set ...] [--json P] [--out D]``
     Offline sampled-data closed loop; prints a metrics table and its verdict, writes
     metrics JSON and, with ``--out``, the time series (``series.npz``) and plots.
-``sccdc run CONFIG [--controller NAME] [--duration S] [--bag DIR] [--composed] [--json P] [--out D]``
-    The closed loop over ROS 2: plant, ESO and controller nodes as separate processes
-    plus the recorder; metrics and plots from the recorded bag.
+``sccdc run CONFIG [--controller NAME] [--duration S] [--bag DIR] [--composed | --compose NODES] [--json P] [--out D]``
+    The closed loop over ROS 2: plant, ESO and controller nodes as separate processes and
+    the recorder (in lockstep in the controller's process, in real time in its own, unless
+    ``--compose`` says otherwise); metrics and plots from the recorded bag.
 ``sccdc bag-info BAG`` / ``sccdc replay BAG [--topics ...] [--rate R]``
     What ``ros2 bag info`` says (counted in the storage); republish a bag on its topics.
 ``sccdc compare CONFIG [--controllers LIST] [--ros [--composed]] [--out DIR]``
@@ -181,9 +182,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not report.feasible:
         print(report.text())
         return 1
-    from .runner import compose_nodes, layout_text, process_groups
+    from .runner import chosen_compose, layout_text, process_groups
 
-    compose = compose_nodes(args.compose) if args.compose else ()
+    compose = chosen_compose(args.compose, cfg.timing.mode)
     groups = process_groups(args.composed, compose)
     mode = "one process (--composed)" if len(groups) == 1 else layout_text(groups)
     print(f"sccdc run {args.config} --controller {law}: {cfg.duration_s:g} s, dt {cfg.dt_s:g} s, {mode}; bag {bag}")
@@ -459,7 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--composed", action="store_true", help="all nodes in one process on one executor")
     p.add_argument("--compose", metavar="NODES",
                    help="these nodes in one process, the others each in its own, e.g. eso,controller (a robot's "
-                        "control process beside the plant's driver); of recorder, eso, controller, plant")
+                        "control process beside the plant's driver); of recorder, eso, controller, plant; none: a "
+                        "process per node. Default: recorder,controller in lockstep (the loop in three processes, "
+                        "the recorder a component of the controller's), none in real time")
     p.add_argument("--handoff", choices=("call", "topic"), default="call",
                    help="where the ESO and the controller share a process: the estimate by in-process call "
                         "(default) or over eso/estimate as between processes")

@@ -52,9 +52,36 @@ COMPOSED = ("sccdc_controller", "composed")
 NODE_ORDER = ("recorder", "eso", "controller", "plant")
 
 
+#: ``sccdc run``'s layout in lockstep where no other is asked for: the recorder in the
+#: controller's process, as rosbag2's recorder runs as a component in another node's process,
+#: so the loop runs in the raw ring's three processes. Recorded apart, the recorder's own
+#: process costs each cycle two more DDS deliveries (the command and the status) on a loop
+#: that is CPU-bound on two CPUs: 0.75x the ring against 0.93x in eight interleaved rounds
+#: on the project's VM (2026-12-23, README "Performance"). Real time keeps a process per
+#: node: there the recorder must not share the loop's CPU time or its process's fate.
+LOCKSTEP_COMPOSE = ("recorder", "controller")
+#: the ``--compose`` value that asks for a process per node
+SEPARATE = "none"
+
+
 def compose_nodes(text: str) -> tuple[str, ...]:
-    """The nodes a ``--compose`` value names ("eso,controller"), blanks dropped; :func:`process_groups` checks them."""
+    """The nodes a ``--compose`` value names ("eso,controller"), blanks dropped; ``none``: no node.
+
+    :func:`process_groups` checks them.
+    """
+    if text.strip() == SEPARATE:
+        return ()
     return tuple(n.strip() for n in text.split(",") if n.strip())
+
+
+def chosen_compose(text: str | None, timing_mode: str) -> tuple[str, ...]:
+    """The nodes ``sccdc run --compose`` puts in one process: those ``text`` names, else the mode's default.
+
+    Not given: :data:`LOCKSTEP_COMPOSE` in lockstep, a process per node in real time.
+    """
+    if text is not None:
+        return compose_nodes(text)
+    return LOCKSTEP_COMPOSE if timing_mode == "lockstep" else ()
 
 
 def layout_text(groups: list[list[str]]) -> str:
