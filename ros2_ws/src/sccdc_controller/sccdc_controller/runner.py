@@ -56,8 +56,8 @@ NODE_ORDER = ("recorder", "eso", "controller", "plant")
 #: controller's process, as rosbag2's recorder runs as a component in another node's process,
 #: so the loop runs in the raw ring's three processes. Recorded apart, the recorder's own
 #: process costs each cycle two more DDS deliveries (the command and the status) on a loop
-#: that is CPU-bound on two CPUs: 0.75x the ring against 0.93x in eight interleaved rounds
-#: on the project's VM (2026-12-23, README "Performance"). Real time keeps a process per
+#: that is CPU-bound on two CPUs: 0.78x the ring against 0.89x in ``bin/sccdc-perf`` of
+#: 2026-12-23 21:02 on the project's VM (README "Performance"). Real time keeps a process per
 #: node: there the recorder must not share the loop's CPU time or its process's fate.
 LOCKSTEP_COMPOSE = ("recorder", "controller")
 #: the ``--compose`` value that asks for a process per node
