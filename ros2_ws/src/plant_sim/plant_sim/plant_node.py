@@ -122,12 +122,9 @@ class PlantSimNode(common.StackNode):
                                f"{cfg.timing.mode}, actuator u_max {cfg.plant.u_max}, du_max {cfg.plant.du_max}")
 
     # -- samples ------------------------------------------------------------------------
-    def now_ns(self) -> int:
-        return self.clock_ns()
-
     def stamp_now(self, t_s: float) -> Time:
         """One time base per run: sim time in lockstep, the wall clock in real time."""
-        return common.stamp_of_ns(self.now_ns()) if self.realtime else common.stamp(t_s)
+        return common.stamp_of_ns(self.clock_ns()) if self.realtime else common.stamp(t_s)
 
     def publish_sample(self) -> common.StateOut:
         p = self.plant
@@ -271,7 +268,7 @@ class PlantSimNode(common.StackNode):
             self.commands_seen += 1
             if not self.command_source.float64:
                 # sample-to-command latency on the plant's own clock (the stamp is its own)
-                self.latency_ms.add((self.now_ns() - stamp_ns) / 1e6)
+                self.latency_ms.add((self.clock_ns() - stamp_ns) / 1e6)
                 self.late += state_seq < self.plant.k  # after the next sample was taken: a period late
         self.u_latest = self.last_trusted_u = u
         self.started = True
