@@ -1264,7 +1264,7 @@ def test_sccdc_run_records_in_the_controllers_process_in_lockstep_and_apart_in_r
     assert runner.process_groups(False, runner.chosen_compose(None, "realtime")) == separate
     assert runner.process_groups(False, runner.chosen_compose("none", "lockstep")) == separate
     assert runner.chosen_compose("eso,controller", "lockstep") == ("eso", "controller")
-    with pytest.raises(InputError, match="two or more distinct nodes"):
+    with pytest.raises(InputError, match=r"two or more distinct nodes .*, or none"):
         runner.process_groups(False, runner.chosen_compose("none,eso", "lockstep"))
 
 

@@ -99,7 +99,7 @@ def process_groups(composed: bool, compose: tuple[str, ...] = ()) -> list[list[s
     bad = [n for n in compose if n not in NODE_ORDER]
     if bad or len(set(compose)) != len(compose) or len(compose) == 1:
         raise InputError(f"--compose {','.join(compose)}: expected two or more distinct nodes of "
-                         f"{', '.join(NODE_ORDER)}")
+                         f"{', '.join(NODE_ORDER)}, or {SEPARATE} (a process per node)")
     if composed or len(compose) == len(NODE_ORDER):
         return [list(NODE_ORDER)]
     together = [n for n in NODE_ORDER if n in compose]
