@@ -10,7 +10,7 @@ median, p90 and p99 of each stage over the samples every stage saw. Then the lat
 (their command reached the plant after its next tick): for each, every stage of its path,
 the slowest, and the garbage collector's runs in any traced process that overlapped it;
 counted by slowest stage; the 20 longest paths by sample number, where a cause that
-recurs shows as a period; and, for periods of 1 000 and 3 000 samples, the phases whose
+recurs shows as a period; and, for periods of 10, 100, 1 000 and 3 000 samples, the phases whose
 median paths are longest (:func:`recurring`), which shows a recurring cause in a noisy
 hour too. Nothing of the repository itself is changed: the stamps exist
 only in the clone.
@@ -131,8 +131,9 @@ def read_traces(trace_dir: Path) -> tuple[dict[int, dict[int, int]], list[tuple[
     return at, gcs
 
 
-#: the periods looked for (samples at 1 kHz): the bag's split rotation (1 s), Fast DDS's announcements (3 s)
-RECURRING_PERIODS = (1000, 3000)
+#: the periods looked for (samples at 1 kHz): the recorder's takes (``bag.take_period_s``, 10 ms),
+#: the diagnostics (0.1 s), the bag's split rotation (1 s), Fast DDS's announcements (3 s)
+RECURRING_PERIODS = (10, 100, 1000, 3000)
 
 
 def _traced(at: dict[int, dict[int, int]]) -> list[int]:
