@@ -781,6 +781,76 @@ def test_forged_publisher_on_the_state_topic_is_detected_and_not_acted_on(
     h.close()
 
 
+_FORGER = """
+import os, sys, time, rclpy
+from std_msgs.msg import Float64
+from sccdc_controller.nodes.common import STACK_QOS
+rclpy.init()
+node = rclpy.create_node("forger")
+pub = node.create_publisher(Float64, "gate_probe", STACK_QOS)
+end = time.monotonic() + 60.0
+# from its first moment, before, while and after the reader learns of it (which took 0.1-3 s)
+while not os.path.exists(sys.argv[1]) and time.monotonic() < end:
+    pub.publish(Float64(data=-1.0))
+    time.sleep(0.0005)
+node.destroy_node()  # leaves the graph at once, where a killed one would stay for its lease
+rclpy.shutdown()
+"""
+
+
+@pytest.mark.parametrize("kind", ["events", pytest.param("single", marks=pytest.mark.xfail(
+    strict=True, reason="the SingleThreadedExecutor runs a departed publisher's unmatched event before its "
+                        "messages still queued, which are then trusted (common.MatchedPublishers)"))])
+def test_a_publisher_gate_trusts_no_message_of_a_forged_second_publisher_and_counts_what_rmw_counts(
+        kind: str, tmp_path: Path, figure: Any) -> None:
+    from std_msgs.msg import Float64
+
+    from sccdc_controller.nodes.common import SourceGate, make_executor
+
+    cfg = cfgmod.load(EXAMPLES / "example1.yaml", [])
+    assert cfg.sources.expected_publishers == 1
+    rclpy.init()
+    try:
+        node = rclpy.create_node("gated")
+        seen: list[tuple[float, bool]] = []
+        sub = node.create_subscription(Float64, "gate_probe",
+                                       lambda m: seen.append((m.data, gate.trusted(time.monotonic()))), STACK_QOS)
+        gate = SourceGate(node, cfg, {"probe": sub})
+        true_pub = node.create_publisher(Float64, "gate_probe", STACK_QOS)
+        ex = make_executor(kind)
+        ex.add_node(node)
+        stop = tmp_path / "stop"
+        forger = subprocess.Popen([sys.executable, "-c", _FORGER, str(stop)])
+        try:
+            end = time.monotonic() + 60
+            # until the forger has been heard for a while, then until rmw counts the true publisher alone
+            while (forger.poll() is None or sub.get_publisher_count() != 1) and time.monotonic() < end:
+                if sum(data < 0 for data, _ in seen) >= 300:
+                    stop.touch()
+                true_pub.publish(Float64(data=1.0))
+                ex.spin_once(timeout_sec=0.001)
+        finally:
+            stop.touch()
+            try:
+                forger.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                forger.kill()
+                forger.wait()
+        _spin_until(ex, lambda: true_pub.publish(Float64(data=1.0)) or seen[-1] == (1.0, True))
+        forged = [trusted for data, trusted in seen if data < 0]
+        assert len(forged) > 100 and not any(forged), (len(forged), sum(forged))
+        # rmw's own count, asked now, is the reference for the one the matched events kept
+        assert gate.subs["probe"].get_publisher_count() == sub.get_publisher_count() == 1
+        figure("forged_burst", len(forged),
+               f"a forger in another process publishing from its first moment until it leaves: {len(forged)} of its "
+               f"messages reached the gated node ({kind} executor), {sum(forged)} trusted")
+        node.destroy_subscription(sub)  # with the handler of its matched events
+        ex.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
 # ------------------------------------------------------------------------------------
 # safety supervisor
 # ------------------------------------------------------------------------------------

@@ -57,7 +57,8 @@ PROMISES = [
      "tests/test_ros.py -k forged",
      ("forged_",),
      "a forger node publishes a state sample beside the true source; a forger answers every state with a "
-     "command of its own during a whole run"),
+     "command of its own during a whole run; a forger in another process publishes from its first moment until "
+     "it leaves, beside the true source of a gated subscription"),
     ("Stops: a stop on supervisor/stop is honoured only from the configured supervisor; any stop makes sccdc run "
      "exit 1 with the reason; a stop from elsewhere is an ERROR",
      "tests/test_ros.py -k stop",

@@ -23,6 +23,7 @@ import signal
 import sys
 import threading
 import time
+import weakref
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple, Protocol, cast
 
@@ -32,6 +33,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import ROSClock
 from rclpy.duration import Duration
+from rclpy.event_handler import EventHandler, QoSSubscriptionEventType, QoSSubscriptionMatchedInfo
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
@@ -655,13 +657,62 @@ class GraphWatch:
             return int(handle.get_count_publishers(self.topic_name))
 
 
+class MatchedPublishers:
+    """A subscription's matched publishers, kept up to date by its matched events.
+
+    rclpy's ``get_publisher_count`` asks rmw at every call: 7 µs at the median and 21 at
+    the p99 after a 1 ms idle with the CPUs polling (ad hoc, 2026-12-23), and a publisher
+    gate asks once per sample, on the sample's way to its command. rmw reports every change
+    of the count as a matched event: raised when the reader matches a writer, before it
+    takes any message of that writer, and when the writer leaves, after its last message.
+    The EventsExecutor (the stack's) runs events and messages in the order rmw posted them,
+    so the count read at a message is the count at its arrival: no message of a second
+    publisher is trusted, neither its first nor those still queued when it left. rmw's count
+    asked in the callback trusted the latter, about a third of a departed forger's messages
+    (the test of this class). The SingleThreadedExecutor runs a wait's ready events before
+    its messages: right for a publisher that joins; one that leaves has its queued messages
+    trusted there, as with rmw's count (a strict xfail of the same test).
+    """
+
+    def __init__(self, node: Node, sub: Subscription) -> None:
+        self.topic_name = sub.topic_name
+        handler = EventHandler(callback_group=sub.callback_group, callback=self._on_matched,
+                               event_type=QoSSubscriptionEventType.RCL_SUBSCRIPTION_MATCHED, parent_impl=sub.handle)
+        # destroyed with the subscription (rclpy's destroy_subscription removes its handlers); a
+        # list, which rclpy 7.1 annotates as one handler
+        cast(list[EventHandler], sub.event_handlers).append(handler)
+        node.add_waitable(handler)
+        # after the handler exists: a match before it is in this count, every later one in an event
+        self.count = sub.get_publisher_count()
+
+    def _on_matched(self, info: QoSSubscriptionMatchedInfo) -> None:
+        self.count = info.current_count
+
+    def get_publisher_count(self) -> int:
+        return self.count
+
+
+#: one count per subscription: rmw keeps one callback per event type of a subscription, so a
+#: second handler of its matched events would silence the first
+_MATCHED: weakref.WeakKeyDictionary[Subscription, MatchedPublishers] = weakref.WeakKeyDictionary()
+
+
+def matched_publishers(node: Node, sub: Subscription) -> MatchedPublishers:
+    """The :class:`MatchedPublishers` of ``sub``, made at the first call."""
+    count = _MATCHED.get(sub)
+    if count is None:
+        count = _MATCHED[sub] = MatchedPublishers(node, sub)
+    return count
+
+
 class SourceGate:
     """The publisher gate of a node's inputs (:class:`~..core.gate.SourceCheck` on subscriptions)."""
 
     def __init__(self, node: Node, cfg: cfgmod.Config, subs: Mapping[str, Subscription | GraphWatch]) -> None:
         expected = cfg.sources.expected_publishers
         self.node = node
-        self.subs = dict(subs)
+        self.subs = {name: matched_publishers(node, sub) if isinstance(sub, Subscription) and expected > 0 else sub
+                     for name, sub in subs.items()}
         self.check_ = SourceCheck({sub.topic_name: expected for sub in subs.values()}, enabled=expected > 0)
 
     def trusted(self, now_s: float) -> bool:
