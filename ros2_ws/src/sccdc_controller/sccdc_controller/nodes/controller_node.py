@@ -114,6 +114,9 @@ class ControllerNode(common.StackNode):
         self.acted_state: PlantState | None = None
         self.safe_timer = self.create_timer(self.dt_s, self.on_safe_tick)
         self.safe_timer.cancel()  # runs only in safe mode
+        # whether it runs, so a nominal sample does not cancel it again: rclpy's cancel took 12 µs
+        # at the median and 36 at the p99 after a 1 ms idle (CPUs polling), before the command
+        self.safe_ticking = False
         if watchdog is not None:
             # a second, independent detector: rclpy 7.1.6's EventsExecutor was seen to drop QoS
             # event callbacks ("Unable to convert call argument"), so arrival times are checked too
@@ -281,8 +284,9 @@ class ControllerNode(common.StackNode):
         if answer.kind is Kind.FAIL:
             self.fail(st, answer)
             return
-        if self.core.watchdog is not None and self.core.watchdog.mode is Mode.NOMINAL:
+        if self.safe_ticking and self.core.watchdog is not None and self.core.watchdog.mode is Mode.NOMINAL:
             self.safe_timer.cancel()
+            self.safe_ticking = False
         self.acted_state = st
         self.trusted_snapshot = (self.state_gate.snapshot(), self.est_gate.snapshot())
         cmd = common.CommandOut(st.header.stamp, self.out_seq, seq, answer.u)
@@ -341,6 +345,7 @@ class ControllerNode(common.StackNode):
         text = f"safe mode ({wd.p.safe_mode}, u = {wd.safe_command():.6g}): {wd.reason}"
         self.get_logger().error(text)
         self.safe_timer.reset()
+        self.safe_ticking = True
         st = self.state or self.acted_state
         if st is not None:
             self.publish_safe(st)
