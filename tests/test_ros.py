@@ -1372,11 +1372,11 @@ def _composed_pair(ros_context: Any, mode: str) -> tuple[Any, Any, list[ControlC
 
 
 def _sample_zero(cfg: cfgmod.Config, realtime: bool) -> PlantState:
-    from sccdc_controller.nodes.common import stamp_of_ns
+    from sccdc_controller.nodes.common import ros_time, stamp_of_ns
 
     msg = PlantState(seq=0, x=list(cfg.plant.x0), delta=[0.0] * cfg.n, u_applied=0.0)
     if realtime:  # the watchdog judges a state by its age
-        msg.header.stamp = stamp_of_ns(time.time_ns())
+        msg.header.stamp = ros_time(stamp_of_ns(time.time_ns()))
     return msg
 
 
@@ -1986,7 +1986,7 @@ def test_the_cdr_readers_find_the_fields_rclpy_serialized() -> None:
         assert cdr.plant_truth(data) == want
         # the ESO's and the controller's state input, against rclpy's own reading of the bytes
         got, ref = common.StateSample(data), deserialize_message(data, PlantState)
-        assert got.header.stamp == ref.header.stamp and got.seq == ref.seq and got.u_applied == ref.u_applied
+        assert common.stamp_ns(got) == common.stamp_ns(ref) and got.seq == ref.seq and got.u_applied == ref.u_applied
         assert (got.x, got.x_true, got.delta) == (tuple(ref.x), tuple(ref.x_true), tuple(ref.delta))
         assert common.state_fields(got) == common.state_fields(ref)
 

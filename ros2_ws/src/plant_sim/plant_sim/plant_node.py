@@ -27,7 +27,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -59,7 +58,7 @@ class PlantSimNode(common.StackNode):
         self.started = False
         self.done = False
         #: real time: a sample's diagnostics, published once its command is in (:meth:`publish_sample`)
-        self.diagnostics_due: Time | None = None
+        self.diagnostics_due: common.StampLike | None = None
         self.last_progress_wall = time.monotonic()
         self.realtime = cfg.timing.mode == "realtime"
         self.safe_zero = cfg.watchdog.safe_mode == "zero"
@@ -122,7 +121,7 @@ class PlantSimNode(common.StackNode):
                                f"{cfg.timing.mode}, actuator u_max {cfg.plant.u_max}, du_max {cfg.plant.du_max}")
 
     # -- samples ------------------------------------------------------------------------
-    def stamp_now(self, t_s: float) -> Time:
+    def stamp_now(self, t_s: float) -> common.Stamp:
         """One time base per run: sim time in lockstep, the wall clock in real time."""
         return common.stamp_of_ns(self.clock_ns()) if self.realtime else common.stamp(t_s)
 
@@ -159,7 +158,7 @@ class PlantSimNode(common.StackNode):
         if due is not None:
             self.publish_diagnostics(due)
 
-    def publish_diagnostics(self, st: Time) -> None:
+    def publish_diagnostics(self, st: common.StampLike) -> None:
         level, text = common.gate_level(self.cmd_gate)
         if self.sources.reason:
             level, text = DiagnosticStatus.ERROR, self.sources.reason + "; applying the safe command"

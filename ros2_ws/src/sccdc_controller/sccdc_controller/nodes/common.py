@@ -25,7 +25,7 @@ import threading
 import time
 import weakref
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, NamedTuple, Protocol, cast
+from typing import Any, NamedTuple, Protocol, TypeAlias, cast
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -250,22 +250,51 @@ def ros_clock_ns(node: Node) -> Callable[[], int]:
     return lambda: clock.now().nanoseconds
 
 
-def stamp(t_s: float) -> Time:
-    """``builtin_interfaces/Time`` of a time in seconds (nanosecond rounding)."""
+class Stamp:
+    """A loop message's stamp: ``sec`` and ``nanosec``, as a ``builtin_interfaces/Time`` holds them.
+
+    Without rosidl's checking constructor: one or two are built per sample on its way to
+    its command (the plant's stamp, the state read from its bytes), and rosidl's ``Time``
+    took 9.3 µs at the median and 33 at the p99 after a 1 ms idle with the CPUs polling,
+    this 3.9 and 10 (ad hoc, 2026-12-23). :func:`.cdr.encode` and :func:`stamp_ns` read
+    either; :func:`ros_time` makes the rosidl one where a rosidl message needs it.
+    """
+
+    __slots__ = ("nanosec", "sec")
+
+    def __init__(self, sec: int, nanosec: int) -> None:
+        self.sec, self.nanosec = sec, nanosec
+
+    def __repr__(self) -> str:
+        return f"Stamp(sec={self.sec}, nanosec={self.nanosec})"
+
+
+#: what a loop message's ``header.stamp`` is: ours, or rosidl's in a message rclpy built
+StampLike: TypeAlias = Stamp | Time
+
+
+def stamp(t_s: float) -> Stamp:
+    """The stamp of a time in seconds (nanosecond rounding)."""
     ns = round(t_s * 1e9)
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    return Stamp(ns // 1_000_000_000, ns % 1_000_000_000)
 
 
-def stamp_of_ns(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+def stamp_of_ns(ns: int) -> Stamp:
+    return Stamp(ns // 1_000_000_000, ns % 1_000_000_000)
 
 
-def diagnostic(name: str, level: bytes, message: str, values: Mapping[str, Any], stamp_msg: Time) -> DiagnosticArray:
+def ros_time(st: StampLike) -> Time:
+    """``builtin_interfaces/Time`` of a stamp, for a rosidl message (diagnostics, ``JointState``)."""
+    return st if isinstance(st, Time) else Time(sec=st.sec, nanosec=st.nanosec)
+
+
+def diagnostic(name: str, level: bytes, message: str, values: Mapping[str, Any],
+               stamp_msg: StampLike) -> DiagnosticArray:
     """A one-status ``DiagnosticArray`` (name ``sccdc/<node>``, values as text)."""
     status = DiagnosticStatus(level=level, name=f"sccdc/{name}", message=message, hardware_id="sccdc")
     status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     arr = DiagnosticArray()
-    arr.header.stamp = stamp_msg
+    arr.header.stamp = ros_time(stamp_msg)
     arr.status = [status]
     return arr
 
@@ -296,7 +325,7 @@ def state_gate(cfg: cfgmod.Config) -> InputGate:
 class _Header:
     __slots__ = ("stamp",)
 
-    def __init__(self, stamp: Time) -> None:
+    def __init__(self, stamp: StampLike) -> None:
         self.stamp = stamp
 
 
@@ -314,7 +343,7 @@ class StateSample:
 
     def __init__(self, data: bytes) -> None:
         sec, nanosec, self.seq, self.x, self.x_true, self.delta, self.u_applied = cdr.plant_state(data)
-        self.header = _Header(Time(sec=sec, nanosec=nanosec))
+        self.header = _Header(Stamp(sec, nanosec))
 
 
 class OutHeader:
@@ -323,7 +352,7 @@ class OutHeader:
     __slots__ = ("stamp",)
     frame_id = ""
 
-    def __init__(self, stamp: Time) -> None:
+    def __init__(self, stamp: StampLike) -> None:
         self.stamp = stamp
 
 
@@ -336,7 +365,7 @@ class StateOut:
     KIND = "PlantState"
     __slots__ = ("delta", "header", "seq", "u_applied", "x", "x_true")
 
-    def __init__(self, stamp: Time, seq: int, x: Sequence[float], x_true: Sequence[float], delta: Sequence[float],
+    def __init__(self, stamp: StampLike, seq: int, x: Sequence[float], x_true: Sequence[float], delta: Sequence[float],
                  u_applied: float) -> None:
         self.header = OutHeader(stamp)
         self.seq, self.x, self.x_true, self.delta, self.u_applied = seq, x, x_true, delta, u_applied
@@ -346,7 +375,7 @@ class EstimateOut:
     KIND = "EsoEstimate"
     __slots__ = ("header", "q", "q_next", "q_next_du", "seq", "state_seq", "xe_hat")
 
-    def __init__(self, stamp: Time, seq: int, state_seq: int, q: Sequence[float], xe_hat: Sequence[float],
+    def __init__(self, stamp: StampLike, seq: int, state_seq: int, q: Sequence[float], xe_hat: Sequence[float],
                  q_next: Sequence[float], q_next_du: Sequence[float]) -> None:
         self.header = OutHeader(stamp)
         self.seq, self.state_seq, self.q, self.xe_hat, self.q_next, self.q_next_du = \
@@ -357,7 +386,7 @@ class CommandOut:
     KIND = "ControlCommand"
     __slots__ = ("header", "seq", "state_seq", "u")
 
-    def __init__(self, stamp: Time, seq: int, state_seq: int, u: float) -> None:
+    def __init__(self, stamp: StampLike, seq: int, state_seq: int, u: float) -> None:
         self.header = OutHeader(stamp)
         self.seq, self.state_seq, self.u = seq, state_seq, u
 
@@ -367,7 +396,7 @@ class StatusOut:
     __slots__ = ("barrier", "blf", "controller", "failure", "feasible", "header", "margin", "seq", "state_seq", "u",
                  "violation", "z")
 
-    def __init__(self, stamp: Time, seq: int, state_seq: int, controller: str, u: float, z: Sequence[float],
+    def __init__(self, stamp: StampLike, seq: int, state_seq: int, controller: str, u: float, z: Sequence[float],
                  barrier: Sequence[float], margin: Sequence[float], blf: float, feasible: bool, violation: bool,
                  failure: str) -> None:
         self.header = OutHeader(stamp)
@@ -380,7 +409,7 @@ class ClockOut:
     KIND = "Clock"
     __slots__ = ("clock",)
 
-    def __init__(self, clock: Time) -> None:
+    def __init__(self, clock: StampLike) -> None:
         self.clock = clock
 
 

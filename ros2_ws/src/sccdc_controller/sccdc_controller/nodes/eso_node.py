@@ -27,7 +27,6 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
 
@@ -266,7 +265,7 @@ class EsoNode(common.StackNode):
         if seq % self.cfg.diagnostics.every == 0 or self.cmd_sources.reason:
             self.report(msg.header.stamp, seq)
 
-    def report(self, st: Time, seq: int) -> None:
+    def report(self, st: common.StampLike, seq: int) -> None:
         if not self.watch_commands:
             self.cmd_sources.trusted(time.monotonic())  # the graph's count: no command arrives to check it
         level, text = common.gate_level(self.state_gate, self.cmd_gate)

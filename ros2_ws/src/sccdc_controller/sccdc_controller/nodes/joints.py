@@ -120,7 +120,7 @@ class JointPublisher:
         self.index = {name: k for k, name in enumerate(self.names)}
         self.pub = node.create_publisher(JointState, topics.JOINT_STATES, common.watched_qos(cfg))
 
-    def publish(self, stamp: Any) -> None:
+    def publish(self, stamp: common.StampLike) -> None:
         m = len(self.names)
         if self.truth is not None:
             pos, vel, eff = self.truth.joint_arrays()
@@ -135,9 +135,9 @@ class JointPublisher:
 
 
 def joint_state_of(names: list[str], position: list[float], velocity: list[float], effort: list[float],
-                   stamp: Any) -> JointState:
+                   stamp: common.StampLike) -> JointState:
     msg = JointState()
-    msg.header.stamp = stamp
+    msg.header.stamp = common.ros_time(stamp)
     msg.name = names
     msg.position = position
     msg.velocity = velocity
