@@ -275,7 +275,10 @@ class PlantSimNode(common.StackNode):
         if self.timed_out:
             self.timed_out = False
             self.get_logger().warning(f"commands back at sample {self.plant.k}")
-        self.publish_due_diagnostics()
+        if state_seq == self.plant.k:
+            # the answer to the held sample; a late answer to the one before it leaves them held
+            # for their own command (or the next sample), as its sample's command is what they follow
+            self.publish_due_diagnostics()
 
     def actuator_input(self) -> float:
         """The latest command, or the safe one (untrusted source, or a drive's command timeout).
