@@ -823,9 +823,12 @@ def test_a_publisher_gate_trusts_no_message_of_a_forged_second_publisher_and_cou
         forger = subprocess.Popen([sys.executable, "-c", _FORGER, str(stop)])
         try:
             end = time.monotonic() + 60
+            heard = read = 0  # the forger's messages seen so far, among the first `read` of `seen`
             # until the forger has been heard for a while, then until rmw counts the true publisher alone
             while (forger.poll() is None or sub.get_publisher_count() != 1) and time.monotonic() < end:
-                if sum(data < 0 for data, _ in seen) >= 300:
+                heard += sum(data < 0 for data, _ in seen[read:])
+                read = len(seen)
+                if heard >= 300:
                     stop.touch()
                 true_pub.publish(Float64(data=1.0))
                 ex.spin_once(timeout_sec=0.001)

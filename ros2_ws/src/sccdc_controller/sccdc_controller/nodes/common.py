@@ -697,8 +697,8 @@ class MatchedPublishers:
     The EventsExecutor (the stack's) runs events and messages in the order rmw posted them,
     so the count read at a message is the count at its arrival: no message of a second
     publisher is trusted, neither its first nor those still queued when it left. rmw's count
-    asked in the callback trusted the latter, about a third of a departed forger's messages
-    (the test of this class). The SingleThreadedExecutor runs a wait's ready events before
+    asked in the callback trusted the latter, a fifth to a third of a departed forger's
+    messages (the test of this class). The SingleThreadedExecutor runs a wait's ready events before
     its messages: right for a publisher that joins; one that leaves has its queued messages
     trusted there, as with rmw's count (a strict xfail of the same test).
     """
