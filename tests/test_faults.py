@@ -126,6 +126,11 @@ def ros() -> Iterator[None]:
     rclpy.try_shutdown()
 
 
+def _last_safe(status: list[tuple[float, str]]) -> float:
+    """When the last safe-mode status was seen (-inf if none)."""
+    return max((t for t, c in status if c.startswith("safe")), default=-math.inf)
+
+
 def _spin(executor: Any, seconds: float) -> None:
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -206,7 +211,14 @@ def _run_case(kind: str, level: float) -> Outcome:
             assert time.monotonic() < deadline, (f"the loop never ran ({len(node.seen.status)} statuses, "
                                                  f"{len(node.seen.truth)} true states seen):\n{loop.tails()}")
             _spin(executor, 0.05)
+        # the fault hits a loop that has run nominal for NOMINAL_S: a start-up trip (four Python
+        # processes on two cores; a 25 ms gap in the first samples, 3-4 of 9 cases at 00:29 UTC on
+        # 2026-12-24, either publisher count) is reported, and its recovery waited for, up to 10 s
+        settle = time.monotonic() + 10.0
         _spin(executor, NOMINAL_S)
+        while (not node.seen.status or node.seen.status[-1][1] != "sccdc"
+               or node.seen.status[-1][0] - _last_safe(node.seen.status) < NOMINAL_S) and time.monotonic() < settle:
+            _spin(executor, 0.05)
         t_fault = time.monotonic()
         if kind == "drop":
             node.drop_fraction = level / 100.0
@@ -266,7 +278,7 @@ def test_watchdog_puts_the_loop_in_safe_mode_under_faults_and_recovers(
     # under a loaded CI run: none in a 20 % drop, one 1 s after it; max() below then had none)
     during = [t for t in safe if out.t_fault <= t <= end + 0.5 * AFTER_S]
     common_text = (f"worst |x_i|/k_ci {worst:.3f} (nominal {nominal_worst:.3f}), "
-                   f"{nominal_episodes} safe-mode episodes in the {NOMINAL_S:g} s before the fault")
+                   f"{nominal_episodes} safe-mode episodes before the fault (start-up included)")
     if not during:
         assert kind in ("drop", "delay"), f"{kind}: the watchdog never tripped"
         figure(f"fault_{label}", None,
