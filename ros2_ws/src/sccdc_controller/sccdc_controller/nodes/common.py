@@ -273,14 +273,13 @@ class Stamp:
 StampLike: TypeAlias = Stamp | Time
 
 
-def stamp(t_s: float) -> Stamp:
-    """The stamp of a time in seconds (nanosecond rounding)."""
-    ns = round(t_s * 1e9)
-    return Stamp(ns // 1_000_000_000, ns % 1_000_000_000)
-
-
 def stamp_of_ns(ns: int) -> Stamp:
     return Stamp(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def stamp(t_s: float) -> Stamp:
+    """The stamp of a time in seconds (nanosecond rounding)."""
+    return stamp_of_ns(round(t_s * 1e9))
 
 
 def ros_time(st: StampLike) -> Time:
