@@ -255,8 +255,8 @@ class Stamp:
 
     Without rosidl's checking constructor: one or two are built per sample on its way to
     its command (the plant's stamp, the state read from its bytes), and rosidl's ``Time``
-    took 9.3 µs at the median and 33 at the p99 after a 1 ms idle with the CPUs polling,
-    this 3.9 and 10 (ad hoc, 2026-12-23). :func:`.cdr.encode` and :func:`stamp_ns` read
+    took 9.9 µs at the median and 31 at the p99 after 2 ms asleep with the CPUs polling,
+    this 5.3 and 13 (``bench/wake_probe.py``, 2026-12-24). :func:`.cdr.encode` and :func:`stamp_ns` read
     either; :func:`ros_time` makes the rosidl one where a rosidl message needs it.
     """
 
@@ -688,8 +688,9 @@ class GraphWatch:
 class MatchedPublishers:
     """A subscription's matched publishers, kept up to date by its matched events.
 
-    rclpy's ``get_publisher_count`` asks rmw at every call: 7 µs at the median and 21 at
-    the p99 after a 1 ms idle with the CPUs polling (ad hoc, 2026-12-23), and a publisher
+    rclpy's ``get_publisher_count`` asks rmw at every call: 11 µs at the median and 34 at
+    the p99 after 2 ms asleep with the CPUs polling, this 2.9 and 7.9
+    (``bench/wake_probe.py``, 2026-12-24), and a publisher
     gate asks once per sample, on the sample's way to its command. rmw reports every change
     of the count as a matched event: raised when the reader matches a writer, before it
     takes any message of that writer, and when the writer leaves, after its last message.

@@ -115,7 +115,8 @@ class ControllerNode(common.StackNode):
         self.safe_timer = self.create_timer(self.dt_s, self.on_safe_tick)
         self.safe_timer.cancel()  # runs only in safe mode
         # whether it runs, so a nominal sample does not cancel it again: rclpy's cancel took 12 µs
-        # at the median and 36 at the p99 after a 1 ms idle (CPUs polling), before the command
+        # at the median and 31 at the p99 after 2 ms asleep (CPUs polling; bench/wake_probe.py),
+        # before the command
         self.safe_ticking = False
         if watchdog is not None:
             # a second, independent detector: rclpy 7.1.6's EventsExecutor was seen to drop QoS
