@@ -854,6 +854,34 @@ def test_a_publisher_gate_trusts_no_message_of_a_forged_second_publisher_and_cou
         rclpy.try_shutdown()
 
 
+def test_a_publisher_gate_trusts_a_joining_publisher_whose_message_comes_before_its_matched_event() -> None:
+    from std_msgs.msg import Float64
+
+    from sccdc_controller.nodes.common import SourceGate
+
+    cfg = cfgmod.load(EXAMPLES / "example1.yaml", [])
+    rclpy.init()
+    try:
+        node = rclpy.create_node("gated")
+        sub = node.create_subscription(Float64, "gate_probe", lambda m: None, STACK_QOS)
+        gate = SourceGate(node, cfg, {"probe": sub})  # no publisher yet: the events' count is 0
+        pub = node.create_publisher(Float64, "gate_probe", STACK_QOS)
+        # nothing spins, so the matched event waits, as it did behind a message on a loaded machine
+        end = time.monotonic() + 10
+        while sub.get_publisher_count() != 1 and time.monotonic() < end:
+            time.sleep(0.001)
+        assert gate.subs["probe"].get_publisher_count() == 0 != sub.get_publisher_count()
+        # rmw's count is the reference: it matches the gate's, and no untrusted episode was opened
+        assert gate.trusted(time.monotonic())
+        assert gate.subs["probe"].get_publisher_count() == sub.get_publisher_count() == 1
+        assert not gate.check_.episodes and gate.check_.withheld == 0
+        node.destroy_publisher(pub)
+        node.destroy_subscription(sub)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
 # ------------------------------------------------------------------------------------
 # safety supervisor
 # ------------------------------------------------------------------------------------

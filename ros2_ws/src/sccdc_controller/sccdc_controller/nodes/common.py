@@ -701,6 +701,13 @@ class MatchedPublishers:
     messages (the test of this class). The SingleThreadedExecutor runs a wait's ready events before
     its messages: right for a publisher that joins; one that leaves has its queued messages
     trusted there, as with rmw's count (a strict xfail of the same test).
+
+    A joining publisher's first message can come before its matched event: Fast DDS matches
+    on its discovery thread and delivers on its receive thread, and on a loaded machine the
+    message was posted first (an unpinned 1 kHz perf row, 2026-12-24: the ESO called
+    ``/plant/state`` untrusted with 0 publishers, and its run's exit code 1 followed).
+    :meth:`recount` asks rmw, whose count the discovery thread set before it posted the
+    event; :class:`SourceGate` asks where a count is short of the expected one.
     """
 
     def __init__(self, node: Node, sub: Subscription) -> None:
@@ -711,6 +718,8 @@ class MatchedPublishers:
         # list, which rclpy 7.1 annotates as one handler
         cast(list[EventHandler], sub.event_handlers).append(handler)
         node.add_waitable(handler)
+        # weak: this count is the value of a weak dictionary keyed by the subscription (_MATCHED)
+        self._sub = weakref.ref(sub)
         # after the handler exists: a match before it is in this count, every later one in an event
         self.count = sub.get_publisher_count()
 
@@ -718,6 +727,13 @@ class MatchedPublishers:
         self.count = info.current_count
 
     def get_publisher_count(self) -> int:
+        return self.count
+
+    def recount(self) -> int:
+        """The count rmw keeps now (off the fast path: a call into rmw); the events' count from then on."""
+        sub = self._sub()
+        if sub is not None:
+            self.count = sub.get_publisher_count()
         return self.count
 
 
@@ -752,6 +768,10 @@ class SourceGate:
         counts = {sub.topic_name: sub.get_publisher_count() for sub in self.subs.values()}
         if counts == check.expected and not check.reason:
             return True  # what check() would find, with no episode open to close: once per sample on the loop's path
+        for sub in self.subs.values():
+            # short: a joining publisher's message may have come before its matched event (MatchedPublishers)
+            if isinstance(sub, MatchedPublishers) and counts[sub.topic_name] < check.expected[sub.topic_name]:
+                counts[sub.topic_name] = sub.recount()
         reason = check.check(counts, now_s)
         if reason is None:
             return True
