@@ -705,7 +705,7 @@ class MatchedPublishers:
     A joining publisher's first message can come before its matched event: Fast DDS matches
     on its discovery thread and delivers on its receive thread, and on a loaded machine the
     message was posted first (an unpinned 1 kHz perf row, 2026-12-24: the ESO called
-    ``/plant/state`` untrusted with 0 publishers, and its run's exit code 1 followed).
+    ``/plant/state`` untrusted with 0 publishers, an episode that sets its exit code to 1).
     :meth:`recount` asks rmw, whose count the discovery thread set before it posted the
     event; :class:`SourceGate` asks where a count is short of the expected one.
     """
