@@ -8,7 +8,7 @@ import pytest
 
 from sccdc_controller.core import config as cfgmod
 from sccdc_controller.core.decide import ControllerCore, InnovationCheck, Kind, blf_value, margins
-from sccdc_controller.core.gate import SequenceAudit, SourceCheck, stop_verdict
+from sccdc_controller.core.gate import MATCH_LAG_S, SequenceAudit, SourceCheck, stop_verdict
 from sccdc_controller.core.simulate import build_loop
 from sccdc_controller.core.watchdog import Watchdog, WatchdogParams
 
@@ -118,6 +118,25 @@ def test_the_publisher_gate_opens_an_episode_per_spell_and_names_topic_and_count
     assert not gate.changed and len(gate.episodes) == 1 and gate.episodes[0].last_s == 2.0
     assert gate.check({"/controller/command": 1}, 3.0) is None
     assert SourceCheck({"/t": 1}, enabled=False).check({"/t": 5}, 0.0) is None
+
+
+def test_the_publisher_gate_withholds_messages_that_beat_their_match_for_a_bounded_spell() -> None:
+    gate = SourceCheck({"/plant/state": 1, "/eso/estimate": 1})
+    counts = {"/plant/state": 0, "/eso/estimate": 1}
+    # a state in hand at a state count of 0: its publisher exists, the count lags
+    assert gate.matching(counts, ["/plant/state"], 0.0) and gate.matching(counts, ["/plant/state"], MATCH_LAG_S)
+    assert not gate.episodes and gate.withheld == 2
+    # the same spell past MATCH_LAG_S: no longer lag, check() opens the episode
+    assert not gate.matching(counts, ["/plant/state"], 1.5 * MATCH_LAG_S)
+    assert gate.check(counts, 1.5 * MATCH_LAG_S) is not None and len(gate.episodes) == 1
+    # a new spell after a gap longer than MATCH_LAG_S is lag again
+    assert gate.matching(counts, ["/plant/state"], 10.0)
+    # never lag: a count of 0 on a topic with no message in hand, a second publisher, a mix
+    assert not gate.matching(counts, ["/eso/estimate"], 20.0)
+    assert not gate.matching({"/plant/state": 2, "/eso/estimate": 1}, ["/plant/state"], 30.0)
+    assert not gate.matching({"/plant/state": 0, "/eso/estimate": 2}, ["/plant/state", "/eso/estimate"], 40.0)
+    assert not gate.matching({"/plant/state": 1, "/eso/estimate": 1}, ["/plant/state"], 50.0)
+    assert not SourceCheck({"/t": 1}, enabled=False).matching({"/t": 0}, ["/t"], 0.0)
 
 
 def test_a_stop_counts_only_from_the_configured_supervisor() -> None:

@@ -172,9 +172,11 @@ class PlantSimNode(common.StackNode):
         return 0.0 if self.safe_zero else self.last_trusted_u
 
     def commands_trusted(self) -> bool:
-        if self.sources.trusted(time.monotonic()):
+        """Whether the command in hand may act; where not, ``self.sources.lagging`` tells a match under way."""
+        if self.sources.trusted(time.monotonic(), ("command",)):
             return True
-        self.untrusted_commands += 1
+        if not self.sources.lagging:
+            self.untrusted_commands += 1
         self.cmd_gate.restore(self.trusted_snapshot)
         return False
 
@@ -231,8 +233,9 @@ class PlantSimNode(common.StackNode):
     def take_command(self, seq: int, state_seq: int, stamp_ns: int, u: float) -> None:
         """A lockstep command read: gated, then the plant steps on it."""
         if not self.commands_trusted():
-            # a second command source: advance on the safe command, never on either stream
-            if state_seq == self.plant.k:
+            # a second command source: advance on the safe command, never on either stream; a
+            # command that beat its reader's match waits for the answer to the re-sent sample
+            if state_seq == self.plant.k and not self.sources.lagging:
                 self.step(self.safe_u())
             return
         verdict = self.cmd_gate.check(seq, stamp_ns, {"u": (u,)})

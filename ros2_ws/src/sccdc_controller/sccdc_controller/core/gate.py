@@ -110,6 +110,11 @@ class InputGate:
         return Verdict.NEW
 
 
+#: longest spell of messages on an input whose reader still counts no publisher, before the
+#: gate calls it an untrusted source (s); see :meth:`SourceCheck.matching`
+MATCH_LAG_S = 0.2
+
+
 @dataclass
 class SourceEpisode:
     """One spell of an input topic with an unexpected number of publishers."""
@@ -140,6 +145,8 @@ class SourceCheck:
         self.episodes: list[SourceEpisode] = []
         self.withheld = 0
         self._open: dict[str, SourceEpisode] = {}
+        #: per topic, the first and the last message of a spell that came at a count of 0
+        self._lag: dict[str, tuple[float, float]] = {}
 
     def check(self, counts: Mapping[str, int], now_s: float) -> str | None:
         """``counts``: the current publisher count of each gated topic."""
@@ -163,6 +170,34 @@ class SourceCheck:
         self.reason = f"untrusted source: {text}; a second publisher is a forged or stray source"
         self.withheld += 1
         return self.reason
+
+    def matching(self, counts: Mapping[str, int], arrived: Sequence[str], now_s: float) -> bool:
+        """Whether messages in hand on ``arrived`` came before their reader counted their publisher.
+
+        A message proves it has a publisher, so a count of 0 on the topic it came on is the
+        reader's bookkeeping behind the delivery (Fast DDS matches on its discovery thread and
+        delivers on its receive thread), not a missing or a second source. True where every
+        topic off its expected count is such a topic and its spell of such messages began at
+        most :data:`MATCH_LAG_S` ago: the node then withholds them, as from a publisher not yet
+        matched, and no episode opens (``withheld`` counts them). A spell ends at a gap of more
+        than :data:`MATCH_LAG_S` between its messages; past it :meth:`check` decides as for
+        any count. A second publisher (a count above the expected one) is never such a case.
+        """
+        if not self.enabled:
+            return False
+        bad = [t for t, c in counts.items() if c != self.expected.get(t, c)]
+        if not bad or any(counts[t] != 0 or t not in arrived for t in bad):
+            return False
+        young = True
+        for topic in bad:
+            first, last = self._lag.get(topic, (now_s, now_s))
+            if now_s - last > MATCH_LAG_S:
+                first = now_s
+            self._lag[topic] = (first, now_s)
+            young = young and now_s - first <= MATCH_LAG_S
+        if young:
+            self.withheld += 1
+        return young
 
     @property
     def changed(self) -> bool:

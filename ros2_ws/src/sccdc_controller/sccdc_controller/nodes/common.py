@@ -707,7 +707,9 @@ class MatchedPublishers:
     message was posted first (an unpinned 1 kHz perf row, 2026-12-24: the ESO called
     ``/plant/state`` untrusted with 0 publishers, an episode that sets its exit code to 1).
     :meth:`recount` asks rmw, whose count the discovery thread set before it posted the
-    event; :class:`SourceGate` asks where a count is short of the expected one.
+    event; :class:`SourceGate` asks where a count is short of the expected one. A message can
+    beat rmw's count too (once in 30 joins with both CPUs loaded, ad hoc): a count of 0 on the
+    topic of a message in hand is then a match under way (:meth:`.SourceCheck.matching`).
     """
 
     def __init__(self, node: Node, sub: Subscription) -> None:
@@ -759,9 +761,17 @@ class SourceGate:
         self.subs = {name: matched_publishers(node, sub) if isinstance(sub, Subscription) and expected > 0 else sub
                      for name, sub in subs.items()}
         self.check_ = SourceCheck({sub.topic_name: expected for sub in subs.values()}, enabled=expected > 0)
+        #: whether the last untrusted verdict was a match still under way (SourceCheck.matching), no source episode
+        self.lagging = False
 
-    def trusted(self, now_s: float) -> bool:
-        """Whether every gated input has its expected publishers; logs an ERROR once per episode."""
+    def trusted(self, now_s: float, arrived: Sequence[str] = ()) -> bool:
+        """Whether every gated input has its expected publishers; logs an ERROR once per episode.
+
+        ``arrived``: the inputs (keys of ``subs``) whose message is in hand. Where False,
+        :attr:`lagging` says whether those messages only beat their reader's count of their
+        publisher (withhold them as not yet matched: the publisher sends again) or the
+        sources are untrusted (an episode, reported).
+        """
         check = self.check_
         if not check.enabled:
             return True
@@ -772,6 +782,10 @@ class SourceGate:
             # short: a joining publisher's message may have come before its matched event (MatchedPublishers)
             if isinstance(sub, MatchedPublishers) and counts[sub.topic_name] < check.expected[sub.topic_name]:
                 counts[sub.topic_name] = sub.recount()
+        names = [self.subs[k].topic_name for k in arrived if k in self.subs]
+        self.lagging = bool(names) and check.matching(counts, names, now_s)
+        if self.lagging:
+            return False
         reason = check.check(counts, now_s)
         if reason is None:
             return True

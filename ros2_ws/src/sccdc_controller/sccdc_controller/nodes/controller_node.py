@@ -264,8 +264,8 @@ class ControllerNode(common.StackNode):
             return
         if self.core.failed is not None or not self.match.check():
             return
-        if not self.sources.trusted(time.monotonic()):
-            self.withhold(st)
+        if not self.sources.trusted(time.monotonic(), ("state", "estimate")):
+            self.withhold(st)  # untrusted, or a match under way: the plant re-sends either way
             return
         self.last_seq = seq
         x = tuple(st.x)

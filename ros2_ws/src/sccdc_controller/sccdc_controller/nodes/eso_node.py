@@ -212,8 +212,8 @@ class EsoNode(common.StackNode):
     def on_state(self, msg: PlantState) -> None:
         if not self.match.check():
             return  # not matched yet: the plant re-sends the sample
-        if not self.sources.trusted(time.monotonic()):
-            # forget what arrived meanwhile: the true source re-sends it
+        if not self.sources.trusted(time.monotonic(), ("state",)):
+            # forget what arrived meanwhile: the true source re-sends it (a match under way, too)
             self.state_gate.restore(self.trusted_snapshot)
             self.report(msg.header.stamp, msg.seq)
             return

@@ -38,8 +38,9 @@ class SupervisorNode(common.StackNode):
     def on_state(self, msg: PlantState) -> None:
         if self.tripped is not None:
             return
-        if not self.sources.trusted(time.monotonic()):
-            self.trip(f"{self.sources.reason} at sample {msg.seq}")
+        if not self.sources.trusted(time.monotonic(), ("state",)):
+            if not self.sources.lagging:  # a sample that beat its reader's match: the next one is checked
+                self.trip(f"{self.sources.reason} at sample {msg.seq}")
             return
         verdict = self.state_gate.check(msg.seq, common.stamp_ns(msg), common.state_fields(msg))
         if verdict is Verdict.REJECT:
