@@ -148,11 +148,15 @@ class SourceCheck:
         #: per topic, the first and the last message of a spell that came at a count of 0
         self._lag: dict[str, tuple[float, float]] = {}
 
+    def _off(self, counts: Mapping[str, int]) -> dict[str, int]:
+        """The gated topics of ``counts`` off their expected count, with their count."""
+        return {t: c for t, c in counts.items() if c != self.expected.get(t, c)}
+
     def check(self, counts: Mapping[str, int], now_s: float) -> str | None:
         """``counts``: the current publisher count of each gated topic."""
         if not self.enabled:
             return None
-        bad = {t: c for t, c in counts.items() if c != self.expected.get(t, c)}
+        bad = self._off(counts)
         for topic in list(self._open):
             if topic not in bad:
                 del self._open[topic]
@@ -185,8 +189,8 @@ class SourceCheck:
         """
         if not self.enabled:
             return False
-        bad = [t for t, c in counts.items() if c != self.expected.get(t, c)]
-        if not bad or any(counts[t] != 0 or t not in arrived for t in bad):
+        bad = self._off(counts)
+        if not bad or any(c != 0 or t not in arrived for t, c in bad.items()):
             return False
         young = True
         for topic in bad:
