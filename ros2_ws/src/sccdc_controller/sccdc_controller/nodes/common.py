@@ -708,7 +708,7 @@ class MatchedPublishers:
     ``/plant/state`` untrusted with 0 publishers, an episode that sets its exit code to 1).
     :meth:`recount` asks rmw, whose count the discovery thread set before it posted the
     event; :class:`SourceGate` asks where a count is short of the expected one. A message can
-    beat rmw's count too (once in 30 joins with both CPUs loaded, ad hoc): a count of 0 on the
+    beat rmw's count too (seen with both CPUs loaded; no repo command measures it): a count of 0 on the
     topic of a message in hand is then a match under way (:meth:`.SourceCheck.matching`).
     """
 
