@@ -2074,7 +2074,7 @@ def test_the_cdr_readers_find_the_fields_rclpy_serialized() -> None:
 
 def test_a_process_whose_teardown_hangs_keeps_the_exit_code_it_decided_and_one_that_said_nothing_does_not(
         capsys: pytest.CaptureFixture[str]) -> None:
-    from sccdc_controller.core.errors import EXIT_MARK
+    from sccdc_controller.core.errors import EXIT_CUT, EXIT_MARK
 
     # as a node whose rclpy teardown hangs after its verdict is out: SIGINT ignored
     hang = ("import signal, sys, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
@@ -2088,6 +2088,80 @@ def test_a_process_whose_teardown_hangs_keeps_the_exit_code_it_decided_and_one_t
     err = capsys.readouterr().err
     assert "[decided] had decided exit code 1 before its teardown hung; kept" in err
     assert "[silent] did not stop within 0.5 s" in err
+    # one that ended itself, as app.ExitWatch ends a hung teardown, past the middleware's
+    # clean-up: the shared memory it left is cleaned, as after a kill
+    alone = runner.ProcessGroup(quiet=True)
+    alone.start("cut", [sys.executable, "-c", f"print({EXIT_MARK + ' 0'!r}); print({EXIT_CUT!r})"],
+                dict(os.environ))
+    time.sleep(1.0)
+    assert alone.stop(grace_s=0.5) == {"cut": 0} and alone.cut == {"cut"}
+    assert "[sccdc] fastdds shm clean" in capsys.readouterr().err
+
+
+# a process at the end of its teardown, as ExitWatch sees it: armed, then hung (asleep, or in
+# C code that holds the GIL: catastrophic backtracking in re), or over and disarmed
+_WATCHED = """
+import re, sys, time
+from sccdc_controller.app import ExitWatch
+def hung_in_teardown(how):
+    if how == "gil":
+        re.match(r"(a+)+$", "a" * 64 + "b")
+    time.sleep(60)
+watch = ExitWatch("watched", limit_s=0.5)
+watch.arm("its verdict", None if sys.argv[2] == "-" else int(sys.argv[2]))
+print("armed", flush=True)
+if sys.argv[1] == "over":
+    watch.disarm()
+    time.sleep(1.0)
+    print("alive", flush=True)
+else:
+    hung_in_teardown(sys.argv[1])
+"""
+
+
+def _watched(tmp_path: Path, how: str, code: str) -> subprocess.Popen[str]:
+    env = dict(os.environ, SCCDC_CACHE_DIR=str(tmp_path))
+    return subprocess.Popen([sys.executable, "-c", _WATCHED, how, code], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def test_a_process_hung_in_its_teardown_ends_itself_with_its_verdict_and_leaves_every_threads_stack(
+        tmp_path: Path) -> None:
+    from sccdc_controller.core.errors import EXIT_CUT, EXIT_INTERNAL
+
+    for code, expected in (("0", 0), ("143", 143), ("-", EXIT_INTERNAL)):
+        proc = _watched(tmp_path, "asleep", code)
+        out, err = proc.communicate(timeout=30)  # asleep for 60 s, were it not for the watch
+        assert proc.returncode == expected, err
+        assert out.split() == ["armed", EXIT_CUT]
+        lines = err.splitlines()
+        assert len(lines) == 1 and "watched: teardown error: did not end 0.5 s after its verdict" in lines[0]
+        assert "Traceback" not in err
+        saved = Path(lines[0].split("saved to ")[1].split(";")[0])
+        assert saved.parent == tmp_path / "crashes" and "hung_in_teardown" in saved.read_text()
+
+
+def test_a_teardown_hung_holding_the_gil_still_leaves_its_stacks_for_the_launchers_kill(tmp_path: Path) -> None:
+    proc = _watched(tmp_path, "gil", "0")
+    try:
+        assert proc.stdout is not None and proc.stdout.readline() == "armed\n"
+        deadline = time.monotonic() + 20
+        saved: list[Path] = []
+        while time.monotonic() < deadline and not any("hung_in_teardown" in f.read_text() for f in saved):
+            time.sleep(0.2)
+            saved = list((tmp_path / "crashes").glob(f"watched-*-{proc.pid}-stacks.txt"))
+        assert saved and "hung_in_teardown" in saved[0].read_text()
+        assert proc.poll() is None  # the GIL is held: only faulthandler's thread could act
+    finally:
+        proc.kill()
+        proc.communicate()
+
+
+def test_a_teardown_that_ends_in_time_is_left_alone_and_leaves_no_file(tmp_path: Path) -> None:
+    proc = _watched(tmp_path, "over", "1")
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0 and out.split() == ["armed", "alive"] and not err
+    assert not list((tmp_path / "crashes").glob("*"))
 
 
 def test_a_run_that_diverges_over_ros_ends_where_offline_does_and_exits_1(tmp_path: Path) -> None:

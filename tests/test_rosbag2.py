@@ -8,6 +8,7 @@ import sqlite3
 import subprocess
 import sys
 import threading
+import warnings
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -249,12 +250,15 @@ def test_the_launch_files_run_ends_by_itself_and_its_bag_goes_through_report(tmp
         files[label] = path
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     procs = []
+    logs = {}
     for pkg, exe, label in (("sccdc_controller", "recorder_node", "recorder"), ("sccdc_controller", "eso_node",
                                                                                "common"),
                             ("sccdc_controller", "controller_node", "common"), ("plant_sim", "plant_sim", "common")):
-        procs.append(subprocess.Popen([str(runner.executable(pkg, exe)), "--ros-args", "--params-file", str(short),
-                                       "--params-file", str(files[label])], env=env, stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL))
+        logs[exe] = tmp_path / f"{exe}.log"  # what a node said, for a failure's message
+        with logs[exe].open("w") as log:
+            procs.append(subprocess.Popen([str(runner.executable(pkg, exe)), "--ros-args", "--params-file",
+                                           str(short), "--params-file", str(files[label])], env=env, stdout=log,
+                                          stderr=subprocess.STDOUT))
     hung: list[str] = []
     try:
         assert procs[0].wait(timeout=120) == 0  # the recorder stops by itself: the launch's end
@@ -271,7 +275,15 @@ def test_the_launch_files_run_ends_by_itself_and_its_bag_goes_through_report(tmp
                 hung.append(Path(str(p.args[0])).name)
                 p.kill()
                 p.wait()
-    assert not hung, f"alive 30 s after SIGTERM, killed: {hung}"
+    # a node's own watch (app.ExitWatch) ends a teardown hung in the middleware within 4 s
+    # (seen once in CI, 2026-12-24); what it saved is shown, for the bug report it is
+    said = {exe: log.read_text(errors="replace") for exe, log in logs.items()}
+    for exe, text in said.items():
+        for saved in re.findall(r"teardown error: .* saved to (\S+);", text):
+            warnings.warn(f"{exe} hung in its teardown and ended itself: {Path(saved).read_text()[-4000:]}",
+                          stacklevel=1)
+    assert not hung, f"alive 30 s after SIGTERM, killed: {hung}; " + "; ".join(
+        f"{exe}: {said[exe][-1500:]}" for exe in hung)
     run = json.loads((bag / "run.json").read_text())
     assert run["ended"] == "complete" and run["config"] == str(short) and run["steps"] == 200
     out = tmp_path / "report"

@@ -8,6 +8,7 @@ file the traceback was saved to), 128+N on signal N. No raw traceback reaches a 
 from __future__ import annotations
 
 import contextlib
+import faulthandler
 import os
 import signal
 import sys
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from .core.errors import (
+    EXIT_CUT,
     EXIT_INTERNAL,
     EXIT_SIGNAL_BASE,
     InputError,
@@ -74,19 +76,94 @@ def crash_dir() -> Path:
     return cache_dir() / "crashes"
 
 
-def save_traceback(command: str, exc: BaseException) -> Path | None:
-    """Write the traceback of ``exc`` to a file of its own; its path (None if nothing writable)."""
-    text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+def _crash_file(command: str, kind: str = "") -> tuple[Path, TextIO] | None:
+    """A new file of this process in the crash folder (``/tmp`` if that is not writable), its first
+    line the command line; its path and the open file, or None if nothing is writable."""
     stamp = time.strftime("%Y%m%d-%H%M%S")
     for base in (crash_dir(), Path("/tmp")):  # noqa: S108 - the fallback when the cache is not writable
         try:
             base.mkdir(parents=True, exist_ok=True)
-            path = base / f"{command}-{stamp}-{os.getpid()}.txt"
-            path.write_text(f"{command}: {' '.join(sys.argv)}\n{text}", encoding="utf-8")
-            return path
+            path = base / f"{command}-{stamp}-{os.getpid()}{kind}.txt"
+            f = path.open("w", encoding="utf-8")
         except OSError:
             continue
+        f.write(f"{command}: {' '.join(sys.argv)}\n")
+        return path, f
     return None
+
+
+def save_traceback(command: str, exc: BaseException) -> Path | None:
+    """Write the traceback of ``exc`` to a file of its own; its path (None if nothing writable)."""
+    made = _crash_file(command)
+    if made is None:
+        return None
+    path, f = made
+    with f:
+        f.write("".join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
+    return path
+
+
+class ExitWatch:
+    """Ends a process that has not ended ``limit_s`` after it was armed, with the code it decided.
+
+    Armed by a stop signal and again once the process has printed its verdict; what is left
+    after either is closing files and the middleware's teardown, 0.1-0.2 s for a node here.
+    That teardown was seen to hang (in one CI run of hundreds, on 2026-12-24, never
+    reproduced); a hung process then waited for its launcher's SIGKILL, and its exit code
+    and every clue of where it hung were lost. At the deadline every Python thread's stack
+    goes to a file of its own, written by faulthandler's own thread, which needs no GIL: a
+    hang that holds the GIL (a DDS thread's callback blocked on it while the main thread
+    waits in a destroy) still leaves its stacks. Just after, if the GIL is free, one line
+    names the file and the process ends with ``os._exit``: with the code it printed as
+    decided, else 3, the internal error it is. Where the GIL stays held, the launcher's
+    kill ends it, the stacks written. :meth:`disarm` once the teardown is over.
+    """
+
+    #: below the 5 s after which ``sccdc run`` (:meth:`.runner.ProcessGroup.stop`) kills
+    #: and ros2 launch escalates SIGINT to SIGTERM; 20 times a normal node's stop
+    LIMIT_S = 4.0
+
+    def __init__(self, command: str, limit_s: float = LIMIT_S) -> None:
+        self.command = command
+        self.limit_s = limit_s
+        self.code: int | None = None
+        self.reason = ""
+        self._stacks: tuple[Path, TextIO] | None = None
+        self._over = threading.Event()
+
+    def arm(self, reason: str, code: int | None = None) -> None:
+        """Start the clock, once (a later call only records a decided ``code``); safe in a signal handler."""
+        if code is not None:
+            self.code = code
+        if self.reason:
+            return
+        self.reason = reason
+        self._stacks = _crash_file(self.command, "-stacks")
+        if self._stacks is not None:
+            self._stacks[1].write(f"did not end {self.limit_s:g} s after {reason}; the stack of every thread:\n")
+            self._stacks[1].flush()
+            faulthandler.dump_traceback_later(self.limit_s, file=self._stacks[1])
+        threading.Thread(target=self._expire, name="exit-watch", daemon=True).start()
+
+    def disarm(self) -> None:
+        """The teardown is over: no dump, no exit, and the stacks file (its header only) removed."""
+        if not self.reason or self._over.is_set():
+            return
+        self._over.set()
+        faulthandler.cancel_dump_traceback_later()
+        if self._stacks is not None:
+            self._stacks[1].close()
+            self._stacks[0].unlink(missing_ok=True)
+
+    def _expire(self) -> None:
+        if self._over.wait(self.limit_s + 0.2):  # + 0.2: after faulthandler's dump
+            return
+        code = EXIT_INTERNAL if self.code is None else self.code
+        where = f"the stack of every thread saved to {self._stacks[0]}" if self._stacks else "no file was writable"
+        print(f"{self.command}: teardown error: did not end {self.limit_s:g} s after {self.reason}; "
+              f"{where}; exiting {code}", file=sys.stderr, flush=True)
+        print(EXIT_CUT, flush=True)
+        os._exit(code)
 
 
 def internal_error(command: str, exc: BaseException, err: TextIO | None = None) -> int:

@@ -30,6 +30,7 @@ from . import bags, shm
 from .core import config as cfgmod
 from .core.errors import (
     EXIT_BAD_RESULT,
+    EXIT_CUT,
     EXIT_INPUT,
     EXIT_MARK,
     EXIT_SIGNAL_BASE,
@@ -182,6 +183,8 @@ class ProcessGroup:
         self.log: list[str] = []
         #: the exit code each process printed once decided (EXIT_MARK)
         self.decided: dict[str, int] = {}
+        #: the processes that ended themselves in a hung teardown (EXIT_CUT)
+        self.cut: set[str] = set()
 
     def _pump(self, name: str, stream: IO[str], err: bool) -> None:
         for raw in stream:
@@ -193,6 +196,9 @@ class ProcessGroup:
             if line.startswith(EXIT_MARK + " ") and not err:
                 with contextlib.suppress(ValueError):
                     self.decided[name] = int(line.split()[1])
+                continue
+            if line == EXIT_CUT and not err:
+                self.cut.add(name)
                 continue
             with self.lock:
                 self.log.append(f"[{name}] {line}")
@@ -254,9 +260,9 @@ class ProcessGroup:
                 print(f"[{name}] had decided exit code {self.decided[name]} before its teardown hung; kept",
                       file=sys.stderr)
                 codes[name] = self.decided[name]
-        if any(p.popen.returncode < 0 for p in self.procs):
-            # a process ended by a signal (ours or another's) left its shared-memory files
-            # behind (sccdc_controller.shm)
+        if any(p.popen.returncode < 0 for p in self.procs) or self.cut:
+            # a process ended by a signal (ours or another's), or by itself past the
+            # middleware's clean-up, left its shared-memory files behind (sccdc_controller.shm)
             print(f"[sccdc] {shm.clean_zombies()}", file=sys.stderr)
         return codes
 

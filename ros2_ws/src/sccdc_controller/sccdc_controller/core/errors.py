@@ -29,6 +29,9 @@ EXIT_SIGNAL_BASE = 128
 #: the stdout line a node process prints with its exit code once decided, before the
 #: middleware's teardown (``sccdc run`` keeps that code for a process whose teardown hangs)
 EXIT_MARK = "SCCDC_EXIT"
+#: the stdout line of a process that ended itself in a hung teardown (:class:`..app.ExitWatch`),
+#: bypassing the middleware's clean-up: ``sccdc run`` then cleans the shared memory it left
+EXIT_CUT = "SCCDC_TEARDOWN_CUT"
 
 
 class SccdcError(Exception):

@@ -46,7 +46,7 @@ from rclpy.subscription import Subscription
 from rclpy.utilities import get_default_context, try_shutdown
 from std_msgs.msg import Empty
 
-from ..app import internal_error
+from ..app import ExitWatch, internal_error
 from ..core import config as cfgmod
 from ..core.errors import EXIT_INPUT, EXIT_MARK, EXIT_SIGNAL_BASE, ConfigError, SccdcError
 from ..core.gate import GateCounters, InputGate, SourceCheck
@@ -951,8 +951,14 @@ def spin_nodes(
     # so what close() logs could not reach /rosout ("publisher's context is invalid").
     # Ours only ask the loop to stop; it ends between callbacks, as rclpy's does.
     stop: list[int] = []
+    watch = ExitWatch(name)
+
+    def on_signal(sig: int, _frame: Any) -> None:
+        stop.append(sig)
+        watch.arm(signal.Signals(sig).name)
+
     for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda sig, _frame: stop.append(sig))
+        signal.signal(signum, on_signal)
     nodes: list[StackNode] = []
     done = finished or (lambda _: False)
     executor: Any = None
@@ -1013,7 +1019,9 @@ def spin_nodes(
             code = code or node.exit_code()
         # the verdict is decided; a launcher that has to kill a teardown that hangs in the
         # middleware (seen once in a few hundred runs) keeps this code instead of -9
-        print(f"{EXIT_MARK} {code or (EXIT_SIGNAL_BASE + stop[0] if stop else 0)}", flush=True)
+        verdict = code or (EXIT_SIGNAL_BASE + stop[0] if stop else 0)
+        print(f"{EXIT_MARK} {verdict}", flush=True)
+        watch.arm("its verdict", verdict)
         if stop:
             # what close() had to say is out; after a signal, tear down in the order rclpy's
             # own handler does (context first)
@@ -1025,6 +1033,7 @@ def spin_nodes(
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         try_shutdown()
+    watch.disarm()
     if stop and code == 0:
         code = EXIT_SIGNAL_BASE + stop[0]
     return code
