@@ -8,7 +8,7 @@ import pytest
 
 from sccdc_controller.core import config as cfgmod
 from sccdc_controller.core.decide import ControllerCore, InnovationCheck, Kind, blf_value, margins
-from sccdc_controller.core.gate import MATCH_LAG_S, SequenceAudit, SourceCheck, stop_verdict
+from sccdc_controller.core.gate import SequenceAudit, SourceCheck, stop_verdict
 from sccdc_controller.core.simulate import build_loop
 from sccdc_controller.core.watchdog import Watchdog, WatchdogParams
 
@@ -109,34 +109,40 @@ def test_safe_mode_answers_with_the_held_command_and_recovery_waits_for_fresh_fe
     assert later[-1].kind is Kind.ACT and any("the law acts again" in a.note for a in later)
 
 
+LAG_S = 0.2  # sources.match_lag_s
+
+
 def test_the_publisher_gate_opens_an_episode_per_spell_and_names_topic_and_count() -> None:
-    gate = SourceCheck({"/controller/command": 1})
+    gate = SourceCheck({"/controller/command": 1}, LAG_S)
     assert gate.check({"/controller/command": 1}, 0.0) is None
     reason = gate.check({"/controller/command": 2}, 1.0)
     assert reason is not None and "/controller/command has 2 publishers (expected 1)" in reason and gate.changed
     gate.check({"/controller/command": 2}, 2.0)
     assert not gate.changed and len(gate.episodes) == 1 and gate.episodes[0].last_s == 2.0
     assert gate.check({"/controller/command": 1}, 3.0) is None
-    assert SourceCheck({"/t": 1}, enabled=False).check({"/t": 5}, 0.0) is None
+    assert SourceCheck({"/t": 1}, LAG_S, enabled=False).check({"/t": 5}, 0.0) is None
 
 
 def test_the_publisher_gate_withholds_messages_that_beat_their_match_for_a_bounded_spell() -> None:
-    gate = SourceCheck({"/plant/state": 1, "/eso/estimate": 1})
+    gate = SourceCheck({"/plant/state": 1, "/eso/estimate": 1}, LAG_S)
     counts = {"/plant/state": 0, "/eso/estimate": 1}
     # a state in hand at a state count of 0: its publisher exists, the count lags
-    assert gate.matching(counts, ["/plant/state"], 0.0) and gate.matching(counts, ["/plant/state"], MATCH_LAG_S)
+    assert gate.matching(counts, ["/plant/state"], 0.0) and gate.matching(counts, ["/plant/state"], LAG_S)
     assert not gate.episodes and gate.withheld == 2
-    # the same spell past MATCH_LAG_S: no longer lag, check() opens the episode
-    assert not gate.matching(counts, ["/plant/state"], 1.5 * MATCH_LAG_S)
-    assert gate.check(counts, 1.5 * MATCH_LAG_S) is not None and len(gate.episodes) == 1
-    # a new spell after a gap longer than MATCH_LAG_S is lag again
+    # the same spell past LAG_S: no longer lag, check() opens the episode
+    assert not gate.matching(counts, ["/plant/state"], 1.5 * LAG_S)
+    assert gate.check(counts, 1.5 * LAG_S) is not None and len(gate.episodes) == 1
+    # a new spell after a gap longer than LAG_S is lag again
     assert gate.matching(counts, ["/plant/state"], 10.0)
     # never lag: a count of 0 on a topic with no message in hand, a second publisher, a mix
     assert not gate.matching(counts, ["/eso/estimate"], 20.0)
     assert not gate.matching({"/plant/state": 2, "/eso/estimate": 1}, ["/plant/state"], 30.0)
     assert not gate.matching({"/plant/state": 0, "/eso/estimate": 2}, ["/plant/state", "/eso/estimate"], 40.0)
     assert not gate.matching({"/plant/state": 1, "/eso/estimate": 1}, ["/plant/state"], 50.0)
-    assert not SourceCheck({"/t": 1}, enabled=False).matching({"/t": 0}, ["/t"], 0.0)
+    assert not SourceCheck({"/t": 1}, LAG_S, enabled=False).matching({"/t": 0}, ["/t"], 0.0)
+    # sources.match_lag_s = 0: no spell is lag, the first such message opens the episode
+    strict = SourceCheck({"/t": 1}, 0.0)
+    assert not strict.matching({"/t": 0}, ["/t"], 0.0) and strict.check({"/t": 0}, 0.0) is not None
 
 
 def test_a_stop_counts_only_from_the_configured_supervisor() -> None:

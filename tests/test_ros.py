@@ -883,7 +883,6 @@ def test_a_publisher_gate_trusts_a_joining_publisher_whose_message_comes_before_
 
 
 def test_a_publisher_gate_withholds_without_an_episode_a_message_that_beats_even_rmws_count() -> None:
-    from sccdc_controller.core.gate import MATCH_LAG_S
     from sccdc_controller.nodes.common import SourceGate
 
     class Unmatched:  # a reader whose count, rmw's too, does not hold the publisher of its message yet
@@ -892,20 +891,25 @@ def test_a_publisher_gate_withholds_without_an_episode_a_message_that_beats_even
         def get_publisher_count(self) -> int:
             return 0
 
-    cfg = cfgmod.load(EXAMPLES / "example1.yaml", [])
+    cfg = cfgmod.load(EXAMPLES / "example1.yaml", ["sources.match_lag_s=0.5"])
+    lag_s = cfg.sources.match_lag_s
     rclpy.init()
     try:
         node = rclpy.create_node("gated")
         gate = SourceGate(node, cfg, {"probe": Unmatched()})
-        # messages in hand, one each MATCH_LAG_S / 4: a match under way, withheld, no episode
+        # messages in hand, one each lag_s / 4: a match under way, withheld, no episode
         for i in range(5):
-            assert not gate.trusted(i * MATCH_LAG_S / 4, ("probe",)) and gate.lagging and not gate.check_.episodes
-        # a spell longer than MATCH_LAG_S: an untrusted source
-        assert not gate.trusted(1.25 * MATCH_LAG_S, ("probe",)) and not gate.lagging
+            assert not gate.trusted(i * lag_s / 4, ("probe",)) and gate.lagging and not gate.check_.episodes
+        # a spell longer than lag_s: an untrusted source
+        assert not gate.trusted(1.25 * lag_s, ("probe",)) and not gate.lagging
         assert len(gate.check_.episodes) == 1 and "/gate_probe has 0 publishers" in gate.reason
         # with no message in hand, a count of 0 is one at once
         fresh = SourceGate(node, cfg, {"probe": Unmatched()})
         assert not fresh.trusted(0.0) and not fresh.lagging and len(fresh.check_.episodes) == 1
+        # sources.match_lag_s = 0: a message in hand at a count of 0 is one at once too
+        strict = SourceGate(node, cfgmod.load(EXAMPLES / "example1.yaml", ["sources.match_lag_s=0"]),
+                            {"probe": Unmatched()})
+        assert not strict.trusted(0.0, ("probe",)) and not strict.lagging and len(strict.check_.episodes) == 1
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

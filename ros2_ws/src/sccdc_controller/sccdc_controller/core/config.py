@@ -327,6 +327,10 @@ SCHEMA: tuple[Param, ...] = (
     Param(name="sources.expected_publishers", kind="integer", lo=0, hi=64, default=1,
           description="every node acts on an input topic only while it has exactly this many publishers (a "
                       "second one is a forged source); 0 disables the check"),
+    Param(name="sources.match_lag_s", kind="double", lo=0.0, hi=10.0, default=0.2, read_only=True,
+          description="longest spell of messages on an input whose reader still counts no publisher (the "
+                      "middleware delivered before it counted the match) that a node withholds as a match under "
+                      "way; longer, it is an untrusted source [s]; 0: every such message opens an episode"),
     Param(name="diagnostics.period_s", kind="double", lo=1e-4, hi=1e3, default=0.1,
           description="sim-time period of the nodes' /diagnostics [s]"),
     Param(name="diagnostics.warn_margin", kind="double", lo=0.0, hi=1.0, default=0.05,
@@ -892,6 +896,7 @@ class InputGateView:
 @dataclass(frozen=True)
 class SourcesView:
     expected_publishers: int
+    match_lag_s: float
 
 
 @dataclass(frozen=True)

@@ -110,11 +110,6 @@ class InputGate:
         return Verdict.NEW
 
 
-#: longest spell of messages on an input whose reader still counts no publisher, before the
-#: gate calls it an untrusted source (s); see :meth:`SourceCheck.matching`
-MATCH_LAG_S = 0.2
-
-
 @dataclass
 class SourceEpisode:
     """One spell of an input topic with an unexpected number of publishers."""
@@ -132,14 +127,16 @@ class SourceCheck:
     These ROS 2 wheels have no SROS2, so nothing authenticates a publisher; a second
     publisher on an input topic is a forged (or stray) source, and anything computed from
     the stream could follow it. ``expected`` maps each gated input topic to its count
-    (``sources.expected_publishers``, 0 there disables the gate). :meth:`check` returns the
+    (``sources.expected_publishers``, 0 there disables the gate); ``match_lag_s`` is
+    ``sources.match_lag_s`` (:meth:`matching`). :meth:`check` returns the
     reason the sources are untrusted, or None; the node acts on nothing meanwhile (the
     plant applies its safe command) and reports the reason at ERROR. Episodes are kept
     for ``recording.json`` and the exit code.
     """
 
-    def __init__(self, expected: Mapping[str, int], enabled: bool = True) -> None:
+    def __init__(self, expected: Mapping[str, int], match_lag_s: float, enabled: bool = True) -> None:
         self.expected = dict(expected)
+        self.match_lag_s = match_lag_s
         self.enabled = enabled
         self.reason = ""
         self.episodes: list[SourceEpisode] = []
@@ -182,12 +179,13 @@ class SourceCheck:
         reader's bookkeeping behind the delivery (Fast DDS matches on its discovery thread and
         delivers on its receive thread), not a missing or a second source. True where every
         topic off its expected count is such a topic and its spell of such messages began at
-        most :data:`MATCH_LAG_S` ago: the node then withholds them, as from a publisher not yet
+        most ``match_lag_s`` ago: the node then withholds them, as from a publisher not yet
         matched, and no episode opens (``withheld`` counts them). A spell ends at a gap of more
-        than :data:`MATCH_LAG_S` between its messages; past it :meth:`check` decides as for
-        any count. A second publisher (a count above the expected one) is never such a case.
+        than ``match_lag_s`` between its messages; past it :meth:`check` decides as for
+        any count. A second publisher (a count above the expected one) is never such a case;
+        with ``match_lag_s`` 0 nothing is.
         """
-        if not self.enabled:
+        if not self.enabled or self.match_lag_s == 0.0:
             return False
         bad = self._off(counts)
         if not bad or any(c != 0 or t not in arrived for t, c in bad.items()):
@@ -195,10 +193,10 @@ class SourceCheck:
         young = True
         for topic in bad:
             first, last = self._lag.get(topic, (now_s, now_s))
-            if now_s - last > MATCH_LAG_S:
+            if now_s - last > self.match_lag_s:
                 first = now_s
             self._lag[topic] = (first, now_s)
-            young = young and now_s - first <= MATCH_LAG_S
+            young = young and now_s - first <= self.match_lag_s
         if young:
             self.withheld += 1
         return young

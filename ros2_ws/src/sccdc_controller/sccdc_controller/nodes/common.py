@@ -760,7 +760,8 @@ class SourceGate:
         self.node = node
         self.subs = {name: matched_publishers(node, sub) if isinstance(sub, Subscription) and expected > 0 else sub
                      for name, sub in subs.items()}
-        self.check_ = SourceCheck({sub.topic_name: expected for sub in subs.values()}, enabled=expected > 0)
+        self.check_ = SourceCheck({sub.topic_name: expected for sub in subs.values()}, cfg.sources.match_lag_s,
+                                  enabled=expected > 0)
         #: whether the last untrusted verdict was a match still under way (SourceCheck.matching), no source episode
         self.lagging = False
 

@@ -163,6 +163,9 @@ class EsoNode(common.StackNode):
         self.take_command(seq, state_seq, stamp_ns, u)
 
     def take_command(self, seq: int, state_seq: int, stamp_ns: int, u: float) -> None:
+        # no ``arrived``: withheld as a match under way, a command would be lost for good (the
+        # plant re-sends its samples, nothing re-sends a command to us), and a lockstep sample
+        # would wait on it without a word; a count of 0 here opens an episode, reported
         if not self.cmd_sources.trusted(time.monotonic()):
             return
         if self.cmd_gate.check(seq, stamp_ns, {"u": (u,)}) is not Verdict.NEW:
