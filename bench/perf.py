@@ -269,7 +269,7 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
     late: the plant applies it a period late); safe-mode entries from the statuses.
     """
     from sccdc_controller import analysis, runner
-    from sccdc_controller.core.errors import RunError
+    from sccdc_controller.core.errors import EXIT_BAD_RESULT, RunError
 
     layout = runner.layout_text(runner.process_groups(False, compose))
     polling = pinned and NO_PM_QOS[0] not in extra
@@ -284,8 +284,9 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
         sets = ["timing.mode=realtime", f"dt_s={dt_s}", "plant.x0=[0.0,1.5708,0.0]", *(PINNED if pinned else []),
                 *extra]
         try:
-            runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", cycles * dt_s, dt_s, bag, sets,
-                             composed=False, quiet=True, stall_s=60.0, compose=compose, handoff=handoff)
+            result = runner.run_stack(str(ROOT / "config" / "example2.yaml"), "sccdc", cycles * dt_s, dt_s, bag,
+                                      sets, composed=False, quiet=True, stall_s=60.0, compose=compose,
+                                      handoff=handoff)
         except RunError as exc:  # a row that could not finish is a result too; the other rows still run
             # the row keeps the reason, the log also each process's last lines: which node went quiet
             reason, *tails = str(exc).splitlines()
@@ -296,12 +297,19 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
         # the statuses behind the safe-mode count are the bag's: say whether it holds them all
         audit = json.loads((bag / "recording.json").read_text())
         lost = sum(int(e.get("missing") or 0) + int(e.get("tail_lost") or 0) for e in audit["topics"].values())
+    # a process that exited 1 saw something bad (an untrusted source, a stop): the row finished, its
+    # figures stand, and the row says so with the process's first ERROR line
+    said = {name: next((line.split("] ", 1)[1] for line in result["log"]
+                        if line.startswith(f"[{name}] ") and "ERROR" in line), "no ERROR line")
+            for name, code in result["codes"].items() if code == EXIT_BAD_RESULT}
     row = {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, "handoff": handoff, **rt,
-           "messages_lost": lost,
+           "messages_lost": lost, "exit_1": said,
            "late_per_1e5": (rt["late"] or 0) / max(1, rt["cycles"] or 1) * 1e5}
     print(f"   jitter p50 {rt['jitter_p50_ms']:.3f} / p99 {rt['jitter_p99_ms']:.3f} ms; latency p50 "
           f"{rt['latency_p50_ms']:.3f} / p99 {rt['latency_p99_ms']:.3f} ms; late {rt['late']} of {rt['cycles']}; "
           f"safe-mode entries {rt['safe_mode_entries']}; messages the recorder lost {lost}", flush=True)
+    for name, line in said.items():
+        print(f"   {name} exited 1: {line}", flush=True)
     return row
 
 

@@ -10,6 +10,14 @@ def _verdict(ok: bool) -> str:
     return "met" if ok else "**missed**"
 
 
+def _exited_1(rt: dict[str, Any]) -> str:
+    """A real-time row's processes that exited 1, each with its first ERROR line (rows before 2026-12-24: not kept)."""
+    said = rt.get("exit_1")
+    if said is None:
+        return "not recorded"
+    return "; ".join(f"{name}: {line[:160]}".replace("|", "\\|") for name, line in said.items()) or "none"
+
+
 #: the ROS bench's case of ``sccdc run``'s lockstep layout (runner.LOCKSTEP_COMPOSE)
 _REC_IN_CTL = "stack_3proc_recorder_in_controller"
 
@@ -152,17 +160,17 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
               f"composed {_x(poll['composed_over_ring_1proc'], 0.5)} the 1-process ring.", ""]
     L += ["## 5. Real time (Example 2; the run's own `realtime` metrics)", "",
           "| rate, processes | cycles | late | late per 10^5 | jitter p50 / p99 ms | latency p50 / p99 ms | "
-          "safe-mode entries | samples without status | messages the recorder lost |",
-          "|---|---|---|---|---|---|---|---|---|"]
+          "safe-mode entries | samples without status | messages the recorder lost | processes that exited 1 |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
     for rt in doc["realtime"]:
         label = rt["label"].replace("|", "\\|")  # the layout's separators, inside a table cell
         if "failed" in rt:
-            L.append(f"| {label} | failed: {rt['failed'][:200]} |" + " |" * 7)
+            L.append(f"| {label} | failed: {rt['failed'][:200]} |" + " |" * 8)
             continue
         L.append(f"| {label} | {rt['cycles']} | {rt['late']} | {rt['late_per_1e5']:.0f} | "
                  f"{rt['jitter_p50_ms']:.3f} / {rt['jitter_p99_ms']:.3f} | {rt['latency_p50_ms']:.3f} / "
                  f"{rt['latency_p99_ms']:.3f} | {rt['safe_mode_entries']} | {rt['samples_without_status']} | "
-                 f"{rt.get('messages_lost', '—')} |")
+                 f"{rt.get('messages_lost', '—')} | {_exited_1(rt)} |")
     one, five = doc["realtime"][0], doc["realtime"][1]
     period = 1e3 * one["dt_s"]
     L += ["", "Jitter: the plant's sample stamps against the period; latency: the plant's clock from taking sample "
