@@ -261,8 +261,10 @@ NATIVE = ("controller.backend=native",)
 
 
 def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, handoff: bool = True,
-             extra: tuple[str, ...] = ()) -> dict[str, Any]:
+             extra: tuple[str, ...] = (), target: str = "") -> dict[str, Any]:
     """Real time (Example 2, started on its reference): the run's own ``realtime`` metrics.
+
+    ``target``: the issue's target the row is judged against (``1khz``, ``500hz``), if any.
 
     Jitter, latency and late commands are the plant's books (its wall clock at each tick
     and at each command's arrival; a command that arrives after sample k+1 was taken is
@@ -292,7 +294,7 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
             reason, *tails = str(exc).splitlines()
             print(f"   failed: {reason}", *(f"     {line}" for line in tails), sep="\n", flush=True)
             return {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, "handoff": handoff,
-                    "failed": reason}
+                    "failed": reason, "target": target, "cpus_idle": "poll" if polling else "halt"}
         rt = analysis.realtime_section(bag, dt_s)
         # the statuses behind the safe-mode count are the bag's: say whether it holds them all
         audit = json.loads((bag / "recording.json").read_text())
@@ -303,7 +305,7 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
                         if line.startswith(f"[{name}] ") and "ERROR" in line), "no ERROR line")
             for name, code in result["codes"].items() if code == EXIT_BAD_RESULT}
     row = {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, "handoff": handoff, **rt,
-           "messages_lost": lost, "exit_1": said,
+           "messages_lost": lost, "exit_1": said, "target": target, "cpus_idle": "poll" if polling else "halt",
            "late_per_1e5": (rt["late"] or 0) / max(1, rt["cycles"] or 1) * 1e5}
     print(f"   jitter p50 {rt['jitter_p50_ms']:.3f} / p99 {rt['jitter_p99_ms']:.3f} ms; latency p50 "
           f"{rt['latency_p50_ms']:.3f} / p99 {rt['latency_p99_ms']:.3f} ms; late {rt['late']} of {rt['cycles']}; "
@@ -418,17 +420,23 @@ def main() -> int:
         "offline": offline,
         "ros": lambda: ros_lockstep(1000 if args.quick else 3000, 1 if args.quick else 3),
         # the targets: 1 kHz as a robot deploys (driver | control process | recorder), three
-        # processes at 500 Hz, each over 10^5 cycles with the law compiled; the law in Python
-        # beside them, and the rows that change one thing against that; then the same without
-        # pinning, and 200 Hz (the rate of the fault-injection tests)
+        # processes at 500 Hz, each over 10^5 cycles with the law compiled, with the idle CPUs
+        # polling and halting (realtime.cpu_dma_latency_us 0 and -1: which one stalls less
+        # changed from hour to hour on this VM); the law in Python beside them, and the rows
+        # that change one thing against that; then the same without pinning, and 200 Hz (the
+        # rate of the fault-injection tests)
         "realtime": lambda: [
-            realtime(5000 if args.quick else 100_000, 1e-3, ("eso", "controller"), True, extra=NATIVE),
-            realtime(5000 if args.quick else 100_000, 2e-3, (), True, extra=NATIVE),
+            realtime(5000 if args.quick else 100_000, 1e-3, ("eso", "controller"), True, extra=NATIVE,
+                     target="1khz"),
+            realtime(5000 if args.quick else 100_000, 2e-3, (), True, extra=NATIVE, target="500hz"),
+            realtime(5000 if args.quick else 100_000, 1e-3, ("eso", "controller"), True, extra=NATIVE + NO_PM_QOS,
+                     target="1khz"),
+            realtime(5000 if args.quick else 100_000, 2e-3, (), True, extra=NATIVE + NO_PM_QOS, target="500hz"),
             # the law in Python (the examples' controller.backend), as the 10^5 rows ran until 2026-12-23
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True),
             # the in-process handoff's share, side by side: the control process with the estimate by topic
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True, handoff=False),
-            # the idle CPUs' share, side by side: the first row with the CPUs halting when idle
+            # the idle CPUs' share with the law in Python, side by side: the row above with the CPUs halting
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True, extra=NO_PM_QOS),
             # the recorder's takes' share, side by side: woken per message, as it was until 2026-12-18
             realtime(2000 if args.quick else 20_000, 1e-3, ("eso", "controller"), True,

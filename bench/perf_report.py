@@ -18,6 +18,37 @@ def _exited_1(rt: dict[str, Any]) -> str:
     return "; ".join(f"{name}: {line[:160]}".replace("|", "\\|") for name, line in said.items()) or "none"
 
 
+def _realtime_targets(rows: list[dict[str, Any]]) -> list[str]:
+    """The real-time targets' lines, each judged on its rows: met where one of them meets it, each row's figures shown.
+
+    A target's rows differ in the idle CPUs (polling or halting); a report of a run before the
+    rows were tagged (2026-12-24) judges its first two rows, polling, as it did then.
+    """
+    tagged = {t: [r for r in rows if r.get("target") == t] for t in ("1khz", "500hz")}
+    if not any(tagged.values()):
+        tagged = {"1khz": rows[:1], "500hz": rows[1:2]}
+
+    def meets(r: dict[str, Any], tag: str) -> bool:
+        if "failed" in r:
+            return False
+        return r["late"] == 0 and (tag == "500hz" or (r["jitter_p99_ms"] < 0.1 * 1e3 * r["dt_s"]
+                                                      and r["latency_p99_ms"] < 0.5))
+
+    def figures(r: dict[str, Any], tag: str) -> str:
+        idle = {"poll": "CPUs polling", "halt": "CPUs halting"}.get(r.get("cpus_idle", "poll"), "")
+        if "failed" in r:
+            return f"{idle}: the run failed"
+        more = f", jitter p99 {r['jitter_p99_ms']:.3f} ms, latency p99 {r['latency_p99_ms']:.3f} ms" \
+            if tag == "1khz" else ""
+        return f"{idle}: {r['late']} late{more}"
+
+    what = {"1khz": "1 kHz, plant \\| ESO + controller \\| recorder: zero late in 10^5, p99 jitter under 10 % of "
+                    "the period, p99 latency under 0.5 ms",
+            "500hz": "three processes at 500 Hz, zero late in 10^5"}
+    return [f"- Target: {what[tag]} — {_verdict(any(meets(r, tag) for r in rs))} "
+            f"({'; '.join(figures(r, tag) for r in rs) or 'no row'})." for tag, rs in tagged.items()]
+
+
 #: the ROS bench's case of ``sccdc run``'s lockstep layout (runner.LOCKSTEP_COMPOSE)
 _REC_IN_CTL = "stack_3proc_recorder_in_controller"
 
@@ -171,20 +202,10 @@ def write_report(doc: dict[str, Any], path: Path) -> None:
                  f"{rt['jitter_p50_ms']:.3f} / {rt['jitter_p99_ms']:.3f} | {rt['latency_p50_ms']:.3f} / "
                  f"{rt['latency_p99_ms']:.3f} | {rt['safe_mode_entries']} | {rt['samples_without_status']} | "
                  f"{rt.get('messages_lost', '—')} | {_exited_1(rt)} |")
-    one, five = doc["realtime"][0], doc["realtime"][1]
-    period = 1e3 * one["dt_s"]
     L += ["", "Jitter: the plant's sample stamps against the period; latency: the plant's clock from taking sample "
           "k to receiving its command; late: the command for sample k arrived after sample k+1 was taken; safe-mode "
           "entries are counted on the recorded statuses, so they hold only where the recorder lost nothing.", "",
-          (f"- Target: 1 kHz, plant \\| ESO + controller \\| recorder: zero late in 10^5, p99 jitter under 10 % of "
-           f"the period, p99 latency under 0.5 ms — "
-           f"{_verdict(one['late'] == 0 and one['jitter_p99_ms'] < 0.1 * period and one['latency_p99_ms'] < 0.5)} "
-           f"({one['late']} late, jitter p99 {one['jitter_p99_ms']:.3f} ms, latency p99 "
-           f"{one['latency_p99_ms']:.3f} ms)." if "failed" not in one else
-           f"- Target: 1 kHz, plant \\| ESO + controller \\| recorder — {_verdict(False)} (the run failed)."),
-          (f"- Target: three processes at 500 Hz, zero late in 10^5 — {_verdict(five['late'] == 0)} "
-           f"({five['late']} late)." if "failed" not in five else
-           f"- Target: three processes at 500 Hz, zero late in 10^5 — {_verdict(False)} (the run failed)."), ""]
+          *_realtime_targets(doc["realtime"]), ""]
     floor = doc.get("realtime_floor")
     if floor:
         L += ["The machine's floor under these rows: `bench/rt_probe.py`, nothing of the stack running, one "
