@@ -339,13 +339,16 @@ def test_a_run_beyond_the_step_budget_is_refused_before_it_starts() -> None:
 
 
 def _max_rss_mib(duration_s: float) -> float:
-    code = ("import resource, sys\n"
-            "from sccdc_controller.core.simulate import build_loop, simulate\n"
+    # VmHWM, the peak of this process's own memory map: getrusage's ru_maxrss keeps, across
+    # exec, the peak of the process it was forked from, so under pytest it read pytest's size
+    # (262 MiB for both runs on 2026-12-24, 56 MiB with the test alone)
+    code = ("from sccdc_controller.core.simulate import build_loop, simulate\n"
             "from sccdc_controller.examples import chain_params, make_config\n"
             "loop = build_loop(make_config(chain_params(2, dt_s=1e-3)), 'sccdc')\n"
             f"res = simulate(loop, {duration_s!r}, max_samples=2000)\n"
             "assert len(res.t) <= 2001\n"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n")
+            "hwm = next(line for line in open('/proc/self/status') if line.startswith('VmHWM:'))\n"
+            "print(int(hwm.split()[1]) / 1024)\n")
     proc = subprocess.run([sys.executable, "-P", "-c", code], capture_output=True, text=True, timeout=TIMEOUT_S,
                           check=True)
     return float(proc.stdout.split()[-1])
