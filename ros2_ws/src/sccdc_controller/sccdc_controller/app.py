@@ -132,7 +132,10 @@ class ExitWatch:
         self._over = threading.Event()
 
     def arm(self, reason: str, code: int | None = None) -> None:
-        """Start the clock, once (a later call only records a decided ``code``); safe in a signal handler."""
+        """Start the clock, once (a later call only records a decided ``code``).
+
+        Called from a signal handler too: Python runs it in the main thread between bytecodes.
+        """
         if code is not None:
             self.code = code
         if self.reason:
