@@ -2112,7 +2112,10 @@ def hung_in_teardown(how):
         re.match(r"(a+)+$", "a" * 64 + "b")
     time.sleep(60)
 watch = ExitWatch("watched", limit_s=0.5)
-watch.arm("its verdict", None if sys.argv[2] == "-" else int(sys.argv[2]))
+if sys.argv[2] == "sig":  # armed by SIGTERM, nothing decided yet
+    watch.arm("SIGTERM", undecided=143)
+else:
+    watch.arm("its verdict", None if sys.argv[2] == "-" else int(sys.argv[2]))
 print("armed", flush=True)
 if sys.argv[1] == "over":
     watch.disarm()
@@ -2133,13 +2136,14 @@ def test_a_process_hung_in_its_teardown_ends_itself_with_its_verdict_and_leaves_
         tmp_path: Path) -> None:
     from sccdc_controller.core.errors import EXIT_CUT, EXIT_INTERNAL
 
-    for code, expected in (("0", 0), ("143", 143), ("-", EXIT_INTERNAL)):
+    for code, expected in (("0", 0), ("1", 1), ("-", EXIT_INTERNAL), ("sig", 143)):
         proc = _watched(tmp_path, "asleep", code)
         out, err = proc.communicate(timeout=30)  # asleep for 60 s, were it not for the watch
         assert proc.returncode == expected, err
         assert out.split() == ["armed", EXIT_CUT]
         lines = err.splitlines()
-        assert len(lines) == 1 and "watched: teardown error: did not end 0.5 s after its verdict" in lines[0]
+        reason = "SIGTERM" if code == "sig" else "its verdict"
+        assert len(lines) == 1 and f"watched: teardown error: did not end 0.5 s after {reason}" in lines[0]
         assert "Traceback" not in err
         saved = Path(lines[0].split("saved to ")[1].split(";")[0])
         assert saved.parent == tmp_path / "crashes" and "hung_in_teardown" in saved.read_text()

@@ -115,8 +115,9 @@ class ExitWatch:
     hang that holds the GIL (a DDS thread's callback blocked on it while the main thread
     waits in a destroy) still leaves its stacks. Just after, if the GIL is free, one line
     names the file and the process ends with ``os._exit``: with the code it printed as
-    decided, else 3, the internal error it is. Where the GIL stays held, the launcher's
-    kill ends it, the stacks written. :meth:`disarm` once the teardown is over.
+    decided, else ``undecided`` (128 + N when a signal armed it, as the contract has it for a
+    process ended by signal N). Where the GIL stays held, the launcher's kill ends it, the
+    stacks written. :meth:`disarm` once the teardown is over.
     """
 
     #: below the 5 s after which ``sccdc run`` (:meth:`.runner.ProcessGroup.stop`) kills
@@ -127,13 +128,15 @@ class ExitWatch:
         self.command = command
         self.limit_s = limit_s
         self.code: int | None = None
+        self.undecided = EXIT_INTERNAL
         self.reason = ""
         self._stacks: tuple[Path, TextIO] | None = None
         self._over = threading.Event()
 
-    def arm(self, reason: str, code: int | None = None) -> None:
+    def arm(self, reason: str, code: int | None = None, undecided: int = EXIT_INTERNAL) -> None:
         """Start the clock, once (a later call only records a decided ``code``).
 
+        ``undecided``: the exit code should the clock run out before a ``code`` is decided.
         Called from a signal handler too: Python runs it in the main thread between bytecodes.
         """
         if code is not None:
@@ -141,6 +144,7 @@ class ExitWatch:
         if self.reason:
             return
         self.reason = reason
+        self.undecided = undecided
         self._stacks = _crash_file(self.command, "-stacks")
         if self._stacks is not None:
             self._stacks[1].write(f"did not end {self.limit_s:g} s after {reason}; the stack of every thread:\n")
@@ -161,7 +165,7 @@ class ExitWatch:
     def _expire(self) -> None:
         if self._over.wait(self.limit_s + 0.2):  # + 0.2: after faulthandler's dump
             return
-        code = EXIT_INTERNAL if self.code is None else self.code
+        code = self.undecided if self.code is None else self.code
         where = f"the stack of every thread saved to {self._stacks[0]}" if self._stacks else "no file was writable"
         print(f"{self.command}: teardown error: did not end {self.limit_s:g} s after {self.reason}; "
               f"{where}; exiting {code}", file=sys.stderr, flush=True)

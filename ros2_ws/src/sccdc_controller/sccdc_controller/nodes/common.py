@@ -956,7 +956,7 @@ def spin_nodes(
 
     def on_signal(sig: int, _frame: Any) -> None:
         stop.append(sig)
-        watch.arm(signal.Signals(sig).name)
+        watch.arm(signal.Signals(sig).name, undecided=EXIT_SIGNAL_BASE + sig)
 
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, on_signal)
