@@ -235,7 +235,7 @@ def test_the_launch_files_run_ends_by_itself_and_its_bag_goes_through_report(tmp
     """The launch file's nodes and parameters, started as launch_ros starts them (no launch here)."""
     import os
 
-    from sccdc_controller.launching import stack_overrides
+    from sccdc_controller.launching import stack_overrides, stack_processes
 
     config = EXAMPLES / "example2.yaml"
     bag = tmp_path / "bag"
@@ -251,17 +251,20 @@ def test_the_launch_files_run_ends_by_itself_and_its_bag_goes_through_report(tmp
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     procs = []
     logs = {}
-    for pkg, exe, label in (("sccdc_controller", "recorder_node", "recorder"), ("sccdc_controller", "eso_node",
-                                                                               "common"),
-                            ("sccdc_controller", "controller_node", "common"), ("plant_sim", "plant_sim", "common")):
+    # the launch file's processes (launching.stack_processes): in lockstep the recorder in the
+    # controller's process, as sccdc run runs it
+    layout = stack_processes(short)
+    assert [group for group, *_ in layout] == [["recorder", "controller"], ["eso"], ["plant"]]
+    for group, pkg, exe, arguments in layout:
         logs[exe] = tmp_path / f"{exe}.log"  # what a node said, for a failure's message
+        label = "recorder" if "recorder" in group else "common"
         with logs[exe].open("w") as log:
-            procs.append(subprocess.Popen([str(runner.executable(pkg, exe)), "--ros-args", "--params-file",
-                                           str(short), "--params-file", str(files[label])], env=env, stdout=log,
-                                          stderr=subprocess.STDOUT))
+            procs.append(subprocess.Popen([str(runner.executable(pkg, exe)), *arguments, "--ros-args",
+                                           "--params-file", str(short), "--params-file", str(files[label])],
+                                          env=env, stdout=log, stderr=subprocess.STDOUT))
     hung: list[str] = []
     try:
-        assert procs[0].wait(timeout=120) == 0  # the recorder stops by itself: the launch's end
+        assert procs[0].wait(timeout=120) == 0  # the recorder's process stops by itself: the launch's end
     finally:
         # as launch ends the others: SIGTERM; a node still alive 30 s later is killed, so no
         # test leaves a node behind (one that spun on after SIGTERM skewed every later run)
@@ -302,11 +305,69 @@ def test_the_launch_file_uses_the_runs_overrides_and_ends_with_the_recorder() ->
 
     text = (Path(get_package_share_directory("sccdc_controller")) / "launch" / "sccdc.launch.py").read_text()
     assert "stack_overrides" in text and "OnProcessExit(target_action=recorder" in text and "Shutdown" in text
+    assert "stack_processes(config)" in text  # the processes sccdc run starts, not a list of its own
     share = Path(get_package_share_directory("sccdc_controller")) / "config"
     for name in ("example1.yaml", "example2.yaml", "mujoco_pendulum.yaml", "mujoco_flexjoint.yaml",
                  "models/pendulum.xml", "models/flexjoint.xml", "dds/fastdds_udp_only.xml",
                  "dds/fastdds_realtime.xml"):
         assert (share / name).is_file(), name
+
+
+def test_the_launch_file_starts_the_processes_sccdc_run_starts(monkeypatch: pytest.MonkeyPatch,
+                                                               tmp_path: Path) -> None:
+    """The launch file's _stack, run against stand-ins for launch and launch_ros (not on PyPI)."""
+    import importlib.util
+    import types
+
+    from ament_index_python.packages import get_package_share_directory
+
+    from sccdc_controller.launching import stack_overrides, stack_processes
+
+    class Action:  # every launch class here: what it was made with
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            self.args, self.kwargs = args, kwargs
+
+    class LaunchConfiguration(Action):
+        def perform(self, context: dict[str, str]) -> str:
+            return context[self.args[0]]
+
+    stand_ins = {"launch": {"LaunchDescription": Action},
+                 "launch.actions": dict.fromkeys(("DeclareLaunchArgument", "EmitEvent", "OpaqueFunction",
+                                                  "RegisterEventHandler"), Action),
+                 "launch.event_handlers": {"OnProcessExit": Action}, "launch.events": {"Shutdown": Action},
+                 "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration},
+                 "launch_ros": {}, "launch_ros.actions": {"Node": Action}}
+    for name, attrs in stand_ins.items():
+        module = types.ModuleType(name)
+        module.__dict__.update(attrs)
+        monkeypatch.setitem(sys.modules, name, module)
+    path = Path(get_package_share_directory("sccdc_controller")) / "launch" / "sccdc.launch.py"
+    spec = importlib.util.spec_from_file_location("sccdc_launch_under_test", path)
+    assert spec is not None and spec.loader is not None
+    launch_file = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(launch_file)
+    for example in ("example1.yaml", "realtime"):
+        config = str(EXAMPLES / "example1.yaml")
+        if example == "realtime":
+            config = str(tmp_path / "rt.yaml")
+            doc = yaml.safe_load((EXAMPLES / "example1.yaml").read_text())
+            doc["/**"]["ros__parameters"]["timing"] = {"mode": "realtime"}
+            Path(config).write_text(yaml.safe_dump(doc))
+        bag = str(tmp_path / "bag")
+        actions = launch_file._stack({"config": config, "controller": "sccdc", "bag": bag})
+        nodes, handler = actions[:-1], actions[-1]
+        expected = stack_processes(config)
+        assert [(n.kwargs["package"], n.kwargs["executable"], tuple(n.kwargs["arguments"])) for n in nodes] == [
+            (pkg, exe, args) for _, pkg, exe, args in expected]
+        common, recorder_params = stack_overrides(config, "sccdc", bag)
+        for node, (group, *_) in zip(nodes, expected, strict=True):
+            assert node.kwargs["parameters"] == [config, recorder_params if "recorder" in group else common]
+            assert ("name" in node.kwargs) == (len(group) == 1)  # a name would rename every node of a process
+        recorder = next(n for n, (group, *_) in zip(nodes, expected, strict=True) if "recorder" in group)
+        assert handler.args[0].kwargs["target_action"] is recorder  # the launch ends with the recorder's process
+        groups = [group for group, *_ in expected]
+        assert groups == ([["recorder", "controller"], ["eso"], ["plant"]] if example != "realtime" else
+                          [["recorder"], ["eso"], ["controller"], ["plant"]])
 
 
 @pytest.mark.parametrize("profile", ["fastdds_udp_only.xml", "fastdds_realtime.xml"])

@@ -29,3 +29,23 @@ def stack_overrides(config: str | Path, law: str | None, bag: str | Path, *, dur
     recorder = dict(common, **{"bag.path": str(bag), "bag.expect_samples": cfg.steps + 1, "bag.storage": storage})
     return common, recorder
 
+
+
+def stack_processes(config: str | Path) -> list[tuple[list[str], str, str, tuple[str, ...]]]:
+    """The processes ``sccdc run`` starts by default for ``config``: (nodes, package, executable, arguments).
+
+    The layout is :func:`.runner.chosen_compose` of the config's timing mode, as
+    :func:`.runner.process_groups` groups it; a group of several nodes is the ``composed``
+    executable with ``--nodes``. The launch file starts these, so a launch and ``sccdc run``
+    run the same processes.
+    """
+    from . import runner  # runner imports this module
+
+    mode = cfgmod.load(config).timing.mode
+    out: list[tuple[list[str], str, str, tuple[str, ...]]] = []
+    for group in runner.process_groups(False, runner.chosen_compose(None, mode)):
+        if len(group) == 1:
+            out.append((group, *runner.EXECUTABLES[group[0]], ()))
+        else:
+            out.append((group, *runner.COMPOSED, ("--nodes", ",".join(group))))
+    return out
