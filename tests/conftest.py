@@ -71,6 +71,17 @@ def figure(request: pytest.FixtureRequest) -> Any:
     return record
 
 
+def realtime_example1(folder: Path) -> Path:
+    """Example 1's params file with ``timing.mode: realtime``, written into ``folder``."""
+    import yaml
+
+    doc = yaml.safe_load((EXAMPLES / "example1.yaml").read_text())
+    doc["/**"]["ros__parameters"]["timing"] = {"mode": "realtime"}
+    path = folder / "example1_realtime.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
 def spin_until(executor: Any, done: Any, timeout_s: float = 10.0) -> None:
     """Spin ``executor`` until ``done()`` (fails the test after ``timeout_s``)."""
     import time

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from conftest import EXAMPLES, ROOT
+from conftest import EXAMPLES, ROOT, realtime_example1
 from conftest import spin_until as _spin_until
 
 rclpy = pytest.importorskip("rclpy", reason="ROS 2 wheels not importable (run through bin/test)")
@@ -83,19 +83,19 @@ def test_each_executable_is_where_ros2_run_looks(pkg_exe: tuple[str, str]) -> No
     assert runner.executable(pkg, exe) == path
 
 
-def test_launch_file_parses_and_names_existing_executables_and_params() -> None:
+def test_the_launch_files_processes_are_installed_executables_and_its_configs_are_installed(
+        tmp_path: Path) -> None:
     from ament_index_python.packages import get_package_share_directory
 
+    from sccdc_controller.launching import stack_processes
+
     share = Path(get_package_share_directory("sccdc_controller"))
-    launch = share / "launch" / "sccdc.launch.py"
-    tree = ast.parse(launch.read_text())
-    nodes = []
-    for call in ast.walk(tree):
-        if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "Node":
-            kw = {k.arg: k.value for k in call.keywords}
-            nodes.append((kw["package"].value, kw["executable"].value))  # type: ignore[attr-defined]
-    assert sorted(nodes) == sorted(runner.EXECUTABLES.values())
-    for pkg, exe in nodes:
+    ast.parse((share / "launch" / "sccdc.launch.py").read_text())
+    # what the launch file starts (tests/test_rosbag2.py runs its _stack), lockstep and real time
+    started = {(pkg, exe) for config in (EXAMPLES / "example1.yaml", realtime_example1(tmp_path))
+               for _, pkg, exe, _ in stack_processes(config)}
+    assert started == {*runner.EXECUTABLES.values(), runner.COMPOSED}
+    for pkg, exe in started:
         runner.executable(pkg, exe)
     assert (share / "config" / "example1.yaml").is_file()
     assert (share / "config" / "example2.yaml").is_file()

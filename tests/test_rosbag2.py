@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import EXAMPLES, ROOT
+from conftest import EXAMPLES, ROOT, realtime_example1
 
 rclpy = pytest.importorskip("rclpy", reason="ROS 2 wheels not importable (run through bin/test)")
 
@@ -347,12 +347,7 @@ def test_the_launch_file_starts_the_processes_sccdc_run_starts(monkeypatch: pyte
     launch_file = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(launch_file)
     for example in ("example1.yaml", "realtime"):
-        config = str(EXAMPLES / "example1.yaml")
-        if example == "realtime":
-            config = str(tmp_path / "rt.yaml")
-            doc = yaml.safe_load((EXAMPLES / "example1.yaml").read_text())
-            doc["/**"]["ros__parameters"]["timing"] = {"mode": "realtime"}
-            Path(config).write_text(yaml.safe_dump(doc))
+        config = str(EXAMPLES / "example1.yaml" if example != "realtime" else realtime_example1(tmp_path))
         bag = str(tmp_path / "bag")
         actions = launch_file._stack({"config": config, "controller": "sccdc", "bag": bag})
         nodes, handler = actions[:-1], actions[-1]
