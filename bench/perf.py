@@ -275,6 +275,7 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
 
     layout = runner.layout_text(runner.process_groups(False, compose))
     polling = pinned and NO_PM_QOS[0] not in extra
+    idle = "poll" if polling else "halt"
     label = (f"{1 / dt_s:g} Hz, {layout}{', pinned + SCHED_FIFO 50' if pinned else ''}"
              f"{' + CPUs polling (PM QoS 0)' if polling else ''}{', recorder unpinned' if pinned else ''}"
              f"{', estimate by topic' if not handoff and 'eso+controller' in layout else ''}"
@@ -294,7 +295,7 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
             reason, *tails = str(exc).splitlines()
             print(f"   failed: {reason}", *(f"     {line}" for line in tails), sep="\n", flush=True)
             return {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, "handoff": handoff,
-                    "failed": reason, "target": target, "cpus_idle": "poll" if polling else "halt"}
+                    "failed": reason, "target": target, "cpus_idle": idle}
         rt = analysis.realtime_section(bag, dt_s)
         # the statuses behind the safe-mode count are the bag's: say whether it holds them all
         audit = json.loads((bag / "recording.json").read_text())
@@ -305,7 +306,7 @@ def realtime(cycles: int, dt_s: float, compose: tuple[str, ...], pinned: bool, h
                         if line.startswith(f"[{name}] ") and "ERROR" in line), "no ERROR line")
             for name, code in result["codes"].items() if code == EXIT_BAD_RESULT}
     row = {"label": label, "dt_s": dt_s, "layout": layout, "pinned": pinned, "handoff": handoff, **rt,
-           "messages_lost": lost, "exit_1": said, "target": target, "cpus_idle": "poll" if polling else "halt",
+           "messages_lost": lost, "exit_1": said, "target": target, "cpus_idle": idle,
            "late_per_1e5": (rt["late"] or 0) / max(1, rt["cycles"] or 1) * 1e5}
     print(f"   jitter p50 {rt['jitter_p50_ms']:.3f} / p99 {rt['jitter_p99_ms']:.3f} ms; latency p50 "
           f"{rt['latency_p50_ms']:.3f} / p99 {rt['latency_p99_ms']:.3f} ms; late {rt['late']} of {rt['cycles']}; "

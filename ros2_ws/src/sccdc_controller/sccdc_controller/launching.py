@@ -30,22 +30,15 @@ def stack_overrides(config: str | Path, law: str | None, bag: str | Path, *, dur
     return common, recorder
 
 
-
 def stack_processes(config: str | Path) -> list[tuple[list[str], str, str, tuple[str, ...]]]:
     """The processes ``sccdc run`` starts by default for ``config``: (nodes, package, executable, arguments).
 
     The layout is :func:`.runner.chosen_compose` of the config's timing mode, as
-    :func:`.runner.process_groups` groups it; a group of several nodes is the ``composed``
-    executable with ``--nodes``. The launch file starts these, so a launch and ``sccdc run``
-    run the same processes.
+    :func:`.runner.process_groups` groups it, each process as :func:`.runner.group_executable`
+    starts it. The launch file starts these, so a launch and ``sccdc run`` run the same processes.
     """
     from . import runner  # runner imports this module
 
     mode = cfgmod.load(config).timing.mode
-    out: list[tuple[list[str], str, str, tuple[str, ...]]] = []
-    for group in runner.process_groups(False, runner.chosen_compose(None, mode)):
-        if len(group) == 1:
-            out.append((group, *runner.EXECUTABLES[group[0]], ()))
-        else:
-            out.append((group, *runner.COMPOSED, ("--nodes", ",".join(group))))
-    return out
+    return [(group, *runner.group_executable(group))
+            for group in runner.process_groups(False, runner.chosen_compose(None, mode))]

@@ -110,6 +110,16 @@ def process_groups(composed: bool, compose: tuple[str, ...] = ()) -> list[list[s
     return sorted(groups, key=lambda g: NODE_ORDER.index(g[0]))
 
 
+def group_executable(group: list[str]) -> tuple[str, str, tuple[str, ...]]:
+    """The executable of one process of :func:`process_groups`: (package, executable, arguments).
+
+    One node: its own executable; several: ``composed`` with ``--nodes``.
+    """
+    if len(group) == 1:
+        return (*EXECUTABLES[group[0]], ())
+    return (*COMPOSED, ("--nodes", ",".join(group)))
+
+
 #: exit codes of a node that stopped as asked: done (0), or at the SIGINT the runner sent
 STOPPED_OK = (0, EXIT_SIGNAL_BASE + signal.SIGINT, -signal.SIGINT)
 
@@ -439,11 +449,9 @@ def run_stack(config: str, law: str, duration_s: float, dt_s: float, bag: Path, 
             main = None
             for group in groups:
                 extra = rec_extra if "recorder" in group else common_extra
-                if len(group) == 1:
-                    argv = [str(executable(*EXECUTABLES[group[0]]))]
-                else:
-                    argv = [str(executable(*COMPOSED)), "--nodes", ",".join(group),
-                            *(["--supervisor"] if supervisor and len(group) == len(NODE_ORDER) else [])]
+                package, name, arguments = group_executable(group)
+                argv = [str(executable(package, name)), *arguments,
+                        *(["--supervisor"] if supervisor and len(group) == len(NODE_ORDER) else [])]
                 proc = stack.start("composed" if len(group) == len(NODE_ORDER) else "+".join(group),
                                    [*argv, *ros_args(config, sets, extra, namespace)], env)
                 if "recorder" in group:
